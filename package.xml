@@ -1,0 +1,40 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>rimless_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Simulation and stability analysis of the passive rimless wheel
+    (ROS 2 rclpy nodes, CLI, rerun visualisation, rosbag record/replay).
+  </description>
+  <maintainer email="maintainer@rimless-ros.invalid">rimless_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- ROS packages (rosdep keys) -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <!-- System Python packages (rosdep keys) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <!--
+    Not resolvable through rosdep (no key in rosdistro for them), install with pip:
+      pip install 'rerun-sdk==0.41.*' rosbags mcap mcap-ros2-support
+    Exact pins: constraints/kilted.txt, constraints/jazzy.txt.
+  -->
+
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
