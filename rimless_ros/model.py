@@ -1,0 +1,474 @@
+"""Hybrid (stance + impact) dynamics of the rimless wheel, solved exactly.
+
+A stance phase keeps the stance-leg angle theta in the interval
+[phi - alpha/2, phi + alpha/2] (both ends are double-support postures):
+
+* reaching theta^- = alpha/2 + phi moving downhill is a *forward* impact: the
+  next (downhill) spoke lands and the new stance starts at
+  theta^+ = phi - alpha/2;
+* reaching phi - alpha/2 moving uphill is a *backward* impact, the mirror
+  image: the uphill spoke lands and the new stance starts at alpha/2 + phi.
+
+Either impact keeps the posture and maps the angular velocity by
+theta_dot^+ = cos(alpha) theta_dot^- (eq. 2.10).
+
+Terminal outcomes (statuses):
+
+* ``walking``: the requested number of impacts happened;
+* ``at_rest``: after an impact the wheel's kinetic energy is below both
+  mid-stance barriers (the one over the stance foot and the one over the
+  other foot of the double support), so it is trapped.  It then rocks
+  between the two feet, every bounce cos(alpha) slower: a Zeno sequence with
+  infinitely many impacts in finite time.  The simulation stops there, does
+  not loop through the Zeno sequence, and reports the instant the rocking
+  dies out, ``rest_time`` (the sum of the remaining bounce times, summed
+  exactly down to a speed of :data:`REST_SPEED_FRACTION` * omega and in closed
+  form below it);
+* ``flight``: the leg force m (g cos(theta) - l theta_dot^2) would become
+  negative (lift-off); the simulation stops where it reaches zero.
+
+A change of alpha or phi (:meth:`HybridSimulator.request_params`) takes
+effect at the next impact: the impact itself uses the (alpha, phi) of the
+stance that ends, and the new stance starts at the post-impact angle of the
+new parameters, so each stance has exactly one (alpha, phi).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import math
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from rimless_ros import stance as flow
+from rimless_ros.params import check_model, ParameterError, WheelParams
+
+WALKING = 'walking'
+AT_REST = 'at_rest'
+FLIGHT = 'flight'
+STATUSES = (WALKING, AT_REST, FLIGHT)
+
+FORWARD = 'forward'
+BACKWARD = 'backward'
+
+REST_SPEED_FRACTION = 1e-9
+"""Below |theta_dot| = REST_SPEED_FRACTION * omega the remaining rocking
+bounces are summed with the small-speed closed form t = 2 v / (omega^2 |sin
+theta|) (relative error O(v^2))."""
+
+
+@dataclass(frozen=True)
+class Impact:
+    """One impact (a step).  Angles in rad, rates in rad/s, times in s.
+
+    ``alpha``/``phi`` are those of the stance that ended (they define the
+    impact map); ``alpha_next``/``phi_next`` those of the stance that begins.
+    ``period`` is the duration of the stance that ended.
+    """
+
+    step: int
+    time: float
+    theta_minus: float
+    theta_dot_minus: float
+    theta_plus: float
+    theta_dot_plus: float
+    period: float
+    direction: str
+    alpha: float
+    phi: float
+    alpha_next: float
+    phi_next: float
+
+    def as_dict(self) -> Dict[str, object]:
+        """Return the impact as a JSON-ready dict."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Stance:
+    """One stance phase, exactly solved from its initial state.
+
+    Attributes
+    ----------
+    params, model:
+        The parameters in force and the stance model.
+    t0:
+        Start time [s].
+    theta0, theta_dot0:
+        Initial state [rad], [rad/s].
+    end:
+        ``'forward'`` / ``'backward'`` impact, ``'flight'`` (lift-off),
+        ``'rest'`` (stays upright forever: zero energy margin or balanced).
+    duration:
+        Time [s] to the end event (``inf`` for ``'rest'``).
+    theta_end, theta_dot_end:
+        State at the end event.
+    wheel_offset:
+        Wheel body rotation minus theta [rad] during this stance, so that the
+        accumulated rotation theta + wheel_offset is continuous over impacts.
+    foot_x, foot_z:
+        World position [m] of the stance foot (x horizontal downhill, z up).
+
+    """
+
+    params: WheelParams
+    model: str
+    t0: float
+    theta0: float
+    theta_dot0: float
+    end: str
+    duration: float
+    theta_end: float
+    theta_dot_end: float
+    wheel_offset: float = 0.0
+    foot_x: float = 0.0
+    foot_z: float = 0.0
+
+    @property
+    def t_end(self) -> float:
+        """Absolute time [s] of the end event."""
+        return self.t0 + self.duration
+
+    def sample(self, times: np.ndarray) -> tuple:
+        """Return (theta, theta_dot) at absolute times [s], clipped to the stance."""
+        t = np.clip(np.asarray(times, dtype=float) - self.t0, 0.0,
+                    self.duration if math.isfinite(self.duration) else np.inf)
+        return flow.sample(self.model, self.params.omega, self.theta0, self.theta_dot0, t)
+
+    def leg_force(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
+        """Normal leg force m (g cos(theta) - l theta_dot^2) [N]."""
+        p = self.params
+        return p.mass * (p.gravity * np.cos(theta) - p.leg_length * np.asarray(theta_dot) ** 2)
+
+
+def solve_stance(params: WheelParams, model: str, t0: float, theta0: float,
+                 theta_dot0: float, wheel_offset: float = 0.0,
+                 foot_x: float = 0.0, foot_z: float = 0.0) -> Stance:
+    """Solve one stance phase from (theta0, theta_dot0) to its end event.
+
+    The end event is the first of: a forward impact at alpha/2 + phi, a
+    backward impact at phi - alpha/2, or lift-off (leg force reaching zero).
+    """
+    omega = params.omega
+    lo, hi = params.theta_plus, params.theta_minus
+    g, l_ = params.gravity, params.leg_length
+    base = dict(params=params, model=model, t0=t0, theta0=theta0, theta_dot0=theta_dot0,
+                wheel_offset=wheel_offset, foot_x=foot_x, foot_z=foot_z)
+    if flow.leg_force_per_mass(model, g, l_, theta0, theta_dot0) < 0.0:
+        return Stance(end=FLIGHT, duration=0.0, theta_end=theta0, theta_dot_end=theta_dot0,
+                      **base)
+    direction = 1 if theta_dot0 > 0.0 else -1 if theta_dot0 < 0.0 else (
+        1 if theta0 > 0.0 else -1 if theta0 < 0.0 else 0)
+    h = flow.margin(model, omega, theta0, theta_dot0)
+    if direction == 0 or (h == 0.0 and flow.heads_to_top(theta0, direction)):
+        return Stance(end='rest', duration=math.inf, theta_end=0.0 if direction else theta0,
+                      theta_dot_end=0.0, **base)
+    passes = h > 0.0 or not flow.heads_to_top(theta0, direction)
+    if passes:
+        # Continues in its direction of motion.
+        final_dir = direction
+    else:
+        # Turns back before upright.
+        final_dir = -direction
+    target = hi if final_dir > 0 else lo
+    v2 = flow.speed_squared_at(model, omega, theta0, theta_dot0, target)
+    v_end = final_dir * math.sqrt(max(v2, 0.0))
+    end = FORWARD if final_dir > 0 else BACKWARD
+    theta_end = target
+    if flow.leg_force_per_mass(model, g, l_, target, v_end) < 0.0:
+        theta_end = _liftoff_angle(model, params, theta0, theta_dot0, target)
+        v_end = final_dir * math.sqrt(max(
+            flow.speed_squared_at(model, omega, theta0, theta_dot0, theta_end), 0.0))
+        end = FLIGHT
+    duration = flow.path_time(model, omega, theta0, theta_dot0, theta_end, v_end)
+    return Stance(end=end, duration=duration, theta_end=theta_end, theta_dot_end=v_end, **base)
+
+
+def _liftoff_angle(model: str, params: WheelParams, theta0: float, theta_dot0: float,
+                   target: float) -> float:
+    """Angle between the stance start and ``target`` where the leg force is zero.
+
+    The leg force per mass decreases with |theta| on an energy level
+    (nonlinear: g (3 cos(theta) - 2 - 4 h); linear: g (cos(theta) - theta^2 -
+    c / omega^2)), so the root on the final leg is unique.
+    """
+    omega = params.omega
+    h = flow.margin(model, omega, theta0, theta_dot0)
+    side = 1.0 if target > 0.0 else -1.0
+    if model == flow.NONLINEAR:
+        return side * math.acos(min(1.0, (2.0 + 4.0 * h) / 3.0))
+    from scipy.optimize import brentq
+
+    def force(abs_theta: float) -> float:
+        return math.cos(abs_theta) - abs_theta * abs_theta - h / (omega * omega)
+    # The force is >= 0 at the start and decreases with |theta| (so also at
+    # any turning point, which is nearer upright): the root lies beyond.
+    lower = abs(theta0) if theta0 * target > 0.0 else 0.0
+    return side * brentq(force, lower, abs(target), xtol=1e-300, rtol=1e-15, maxiter=200)
+
+
+def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
+    """True if speed ``theta_dot`` at a double-support posture passes neither barrier.
+
+    The barriers over the two feet are m g l (1 - cos(theta)) (nonlinear) or
+    m g l theta^2 / 2 (linear) at theta = phi -/+ alpha/2; both exist only if
+    phi - alpha/2 < 0 < phi + alpha/2.
+    """
+    lo, hi = params.theta_plus, params.theta_minus
+    if not lo < 0.0 < hi:
+        return False
+    omega = params.omega
+    return (flow.margin(model, omega, lo, theta_dot) < 0.0
+            and flow.margin(model, omega, hi, theta_dot) < 0.0)
+
+
+def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: float) -> float:
+    """Time [s] for a trapped wheel to come to rest from a post-impact state.
+
+    Sums the remaining Zeno bounces: each excursion from posture ``theta`` with
+    speed v toward upright and back takes path_time, and each impact scales
+    v by cos(alpha) and swaps the posture to the other foot.
+    """
+    omega = params.omega
+    ratio = math.cos(params.alpha)
+    other = {params.theta_plus: params.theta_minus, params.theta_minus: params.theta_plus}
+    total = 0.0
+    v = abs(speed)
+    posture = theta
+    floor = REST_SPEED_FRACTION * omega
+    while v > floor:
+        direction = 1.0 if posture < 0.0 else -1.0
+        total += flow.path_time(model, omega, posture, direction * v, posture, -direction * v)
+        v *= ratio
+        posture = other.get(posture, posture)
+    # Small-speed tail: excursion time 2 v / (omega^2 |sin theta|), alternating feet.
+    s_here = abs(math.sin(posture)) if model == flow.NONLINEAR else abs(posture)
+    s_other = abs(math.sin(other.get(posture, posture))) if model == flow.NONLINEAR else abs(
+        other.get(posture, posture))
+    tail = 2.0 * v / (omega * omega) * (1.0 / s_here + ratio / s_other) / (1.0 - ratio * ratio)
+    return total + tail
+
+
+def default_theta_dot0(params: WheelParams, model: str) -> float:
+    """Default initial rate [rad/s] at theta^+ = phi - alpha/2.
+
+    Where ``model`` has a gait: theta_dot^+_eq + min(theta_dot^+_eq / 2,
+    (v_max - theta_dot^+_eq) / 2), i.e. up to 1.5 x the steady rate but
+    halfway below v_max, the largest start rate whose first stance keeps a
+    non-negative leg force.  Starting above the limit cycle shows the
+    convergence of the paper's Figs. 4 and 5.  Where the model has no gait:
+    1.5 x the rate that just passes mid-stance when theta^+ < 0, else 0.5
+    omega (the wheel falls forward anyway).
+    """
+    from rimless_ros import theory
+    omega = params.omega
+    eq = theory.theta_dot_plus_eq(params, model)
+    if eq is not None:
+        rise = flow.speed_squared_at(model, omega, params.theta_plus, 0.0, params.theta_minus)
+        v_max2 = omega * omega * math.cos(params.theta_minus) - rise
+        v_max = math.sqrt(max(v_max2, eq * eq))
+        return eq + min(0.5 * eq, 0.5 * (v_max - eq))
+    theta = params.theta_plus
+    if theta < 0.0:
+        if model == flow.NONLINEAR:
+            return 1.5 * 2.0 * omega * abs(math.sin(theta / 2.0))
+        return 1.5 * omega * abs(theta)
+    return 0.5 * omega
+
+
+class HybridSimulator:
+    """Step-by-step exact hybrid simulation, usable live (ROS node) or in batch.
+
+    Parameters
+    ----------
+    params:
+        Wheel parameters of the first stance.
+    model:
+        ``'nonlinear'`` (eq. 4.01) or ``'linear'`` (eq. 4.015).
+    theta_dot0:
+        Initial rate [rad/s] >= 0 at theta = phi - alpha/2 (start of a stance).
+        ``None`` selects :func:`default_theta_dot0`.
+
+    """
+
+    def __init__(self, params: WheelParams, model: str = flow.NONLINEAR,
+                 theta_dot0: Optional[float] = None) -> None:
+        """Start at the beginning of a stance phase (see class docstring)."""
+        self.model = check_model(model)
+        self._pending: Optional[WheelParams] = None
+        self.reset(params, theta_dot0)
+
+    def reset(self, params: Optional[WheelParams] = None,
+              theta_dot0: Optional[float] = None, model: Optional[str] = None) -> None:
+        """Restart at t = 0 from the beginning of a stance phase."""
+        if model is not None:
+            self.model = check_model(model)
+        params = params if params is not None else self.stance.params
+        if theta_dot0 is None:
+            theta_dot0 = default_theta_dot0(params, self.model)
+        theta_dot0 = check_theta_dot0(theta_dot0)
+        self._pending = None
+        self.step_index = 0
+        self.status = WALKING
+        self.reason = 'walking'
+        self.rest_time: Optional[float] = None
+        self.flight_state: Optional[Dict[str, float]] = None
+        self.stance = solve_stance(params, self.model, 0.0, params.theta_plus, theta_dot0,
+                                   foot_x=-params.leg_length * math.sin(params.theta_plus),
+                                   foot_z=-params.leg_length * math.cos(params.theta_plus))
+        self._check_terminal_stance()
+
+    @property
+    def params(self) -> WheelParams:
+        """Parameters of the stance in progress."""
+        return self.stance.params
+
+    @property
+    def pending_params(self) -> Optional[WheelParams]:
+        """Parameters that take effect at the next impact, if any."""
+        return self._pending
+
+    def request_params(self, params: WheelParams) -> None:
+        """Schedule new parameters for the stance after the next impact."""
+        self._pending = params
+
+    @property
+    def done(self) -> bool:
+        """True once the status is terminal (``at_rest`` or ``flight``)."""
+        return self.status != WALKING
+
+    def _check_terminal_stance(self) -> None:
+        st = self.stance
+        if st.end == FLIGHT:
+            self.status = FLIGHT
+            self.flight_state = {'time': st.t_end, 'theta': st.theta_end,
+                                 'theta_dot': st.theta_dot_end}
+            self.reason = (f'lift-off: leg force reaches 0 at t = {st.t_end:.6g} s, '
+                           f'theta = {st.theta_end:.6g} rad, '
+                           f'theta_dot = {st.theta_dot_end:.6g} rad/s')
+        elif st.end == 'rest':
+            self.status = AT_REST
+            self.rest_time = st.t0 if st.theta_dot0 == 0.0 else math.inf
+            self.reason = ('at rest: balanced upright on the stance leg'
+                           if st.theta_dot0 == 0.0 else
+                           'at rest: zero energy margin, approaches upright asymptotically')
+
+    def step(self) -> Optional[Impact]:
+        """Advance to the end of the current stance; return the impact, if any.
+
+        Returns ``None`` (and sets :attr:`status`) when the stance ends in
+        lift-off or rest instead of an impact.
+        """
+        if self.done:
+            return None
+        st = self.stance
+        p = st.params
+        ratio = math.cos(p.alpha)
+        theta_dot_plus = ratio * st.theta_dot_end
+        new_params = self._pending or p
+        self._pending = None
+        theta_plus = new_params.theta_plus if st.end == FORWARD else new_params.theta_minus
+        self.step_index += 1
+        impact = Impact(step=self.step_index, time=st.t_end, theta_minus=st.theta_end,
+                        theta_dot_minus=st.theta_dot_end, theta_plus=theta_plus,
+                        theta_dot_plus=theta_dot_plus, period=st.duration, direction=st.end,
+                        alpha=p.alpha, phi=p.phi, alpha_next=new_params.alpha,
+                        phi_next=new_params.phi)
+        l_ = p.leg_length
+        hub_x = st.foot_x + l_ * math.sin(st.theta_end)
+        hub_z = st.foot_z + l_ * math.cos(st.theta_end)
+        self.stance = solve_stance(
+            new_params, self.model, st.t_end, theta_plus, theta_dot_plus,
+            wheel_offset=st.wheel_offset + st.theta_end - theta_plus,
+            foot_x=hub_x - new_params.leg_length * math.sin(theta_plus),
+            foot_z=hub_z - new_params.leg_length * math.cos(theta_plus))
+        if trapped(new_params, self.model, theta_dot_plus):
+            self.status = AT_REST
+            self.rest_time = st.t_end + rocking_rest_time(new_params, self.model, theta_plus,
+                                                          theta_dot_plus)
+            self.reason = ('at rest: after the impact at t = '
+                           f'{st.t_end:.6g} s the kinetic energy is below both mid-stance '
+                           'barriers; the rocking dies out at t = '
+                           f'{self.rest_time:.6g} s')
+        else:
+            self._check_terminal_stance()
+        return impact
+
+
+def check_theta_dot0(value: object) -> float:
+    """Validate the initial rate theta_dot0 [rad/s]: finite and >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+            float(value)) or float(value) < 0.0:
+        raise ParameterError(f'theta_dot0 must be a finite number in [0, inf) rad/s, '
+                             f'got {value!r}')
+    return float(value)
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`.
+
+    ``status`` is one of :data:`STATUSES`; ``reason`` explains it.
+    ``rest_time`` [s] is set for ``at_rest``; ``flight`` holds the lift-off
+    state (time, theta, theta_dot) for ``flight``.
+    """
+
+    params: WheelParams
+    model: str
+    theta_dot0: float
+    status: str
+    reason: str
+    impacts: List[Impact] = field(default_factory=list)
+    stances: List[Stance] = field(default_factory=list)
+    rest_time: Optional[float] = None
+    flight: Optional[Dict[str, float]] = None
+
+    def column(self, name: str) -> np.ndarray:
+        """Return one impact field over all impacts as an array."""
+        return np.array([getattr(i, name) for i in self.impacts], dtype=float)
+
+    def sample(self, rate: float, t_max: Optional[float] = None) -> Dict[str, np.ndarray]:
+        """Sample all stances at ``rate`` [Hz]; returns time, theta, theta_dot, step."""
+        out_t, out_th, out_v, out_s = [], [], [], []
+        for k, st in enumerate(self.stances):
+            end = st.t_end if math.isfinite(st.t_end) else st.t0 + 1.0
+            if t_max is not None:
+                end = min(end, t_max)
+            t = np.arange(math.ceil(st.t0 * rate), math.floor(end * rate) + 1) / rate
+            t = t[(t >= st.t0) & (t < end)] if k + 1 < len(self.stances) else t[t >= st.t0]
+            th, v = st.sample(t)
+            out_t.append(t)
+            out_th.append(th)
+            out_v.append(v)
+            out_s.append(np.full(t.shape, k, dtype=int))
+        return {'time': np.concatenate(out_t), 'theta': np.concatenate(out_th),
+                'theta_dot': np.concatenate(out_v), 'stance': np.concatenate(out_s)}
+
+
+def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
+             theta_dot0: Optional[float] = None, keep_stances: bool = True) -> SimulationResult:
+    """Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
+
+    ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise ParameterError(f'steps must be an integer in [0, inf), got {steps!r}')
+    sim = HybridSimulator(params, model, theta_dot0)
+    result = SimulationResult(params=params, model=sim.model,
+                              theta_dot0=sim.stance.theta_dot0, status=WALKING, reason='')
+    stances = [sim.stance]
+    impacts = result.impacts
+    while len(impacts) < steps and not sim.done:
+        impact = sim.step()
+        if impact is None:
+            break
+        impacts.append(impact)
+        if keep_stances:
+            stances.append(sim.stance)
+    result.stances = stances if keep_stances else [sim.stance]
+    result.status = sim.status
+    result.reason = sim.reason if sim.done else f'{len(impacts)} impacts simulated'
+    result.rest_time = sim.rest_time
+    result.flight = sim.flight_state
+    return result

@@ -1,0 +1,301 @@
+"""Exact stance-phase flows of the rimless wheel (no numerical integration).
+
+Two models of the stance leg angle theta [rad] (from the vertical, positive
+downhill), with omega = sqrt(g/l) [1/s]:
+
+* ``nonlinear``: m l^2 theta'' = m g l sin(theta), eq. (4.01);
+* ``linear``: theta'' = omega^2 theta, eq. (4.015).
+
+Both conserve their mechanical energy during stance, and each flow is solved
+in closed form:
+
+* linear: x(t) = e^{A t} x(0) (eq. 4.04), and the time to reach an angle
+  follows from the eigen-coordinates xi = omega theta + theta_dot
+  (grows as e^{omega t}) and eta = omega theta - theta_dot (decays);
+* nonlinear: with u = theta/2 the energy integral reads
+  u'^2 = omega^2 (h + sin^2 u), h = theta_dot^2/(4 omega^2) - sin^2(theta/2),
+  and the time between two angles is an incomplete elliptic integral of the
+  first kind, evaluated in Carlson's symmetric form R_F
+  (:func:`scipy.special.elliprf`), which stays accurate as h -> 0.
+
+``h`` (nonlinear) and ``c = theta_dot^2 - omega^2 theta^2`` (linear, eq. 4.09)
+are the energy margins over the potential barrier at mid-stance:
+positive means the wheel passes theta = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Tuple
+
+import numpy as np
+from scipy.special import ellipkm1, elliprf
+
+LINEAR = 'linear'
+NONLINEAR = 'nonlinear'
+
+
+# ---------------------------------------------------------------------------
+# energy margins and velocities
+# ---------------------------------------------------------------------------
+
+def margin(model: str, omega: float, theta: float, theta_dot: float) -> float:
+    """Energy margin over the mid-stance barrier (sign tells pass / turn back).
+
+    nonlinear: h = theta_dot^2/(4 omega^2) - sin^2(theta/2) [-]
+    (equals (E - P_max)/(2 m g l));
+    linear: c = theta_dot^2 - omega^2 theta^2 [rad^2/s^2], eq. (4.09).
+    """
+    if model == NONLINEAR:
+        return theta_dot * theta_dot / (4.0 * omega * omega) - math.sin(theta / 2.0) ** 2
+    return theta_dot * theta_dot - omega * omega * theta * theta
+
+
+def speed_squared_at(model: str, omega: float, theta0: float, theta_dot0: float,
+                     theta: float) -> float:
+    """theta_dot^2 [rad^2/s^2] at angle ``theta`` on the stance through (theta0, theta_dot0).
+
+    Written with differences of angles so that it is exact to round-off even
+    when the two angles are close (energy conservation, eq. 3.05).
+    """
+    if model == NONLINEAR:
+        return theta_dot0 * theta_dot0 + 4.0 * omega * omega * (
+            math.sin((theta - theta0) / 2.0) * math.sin((theta + theta0) / 2.0))
+    return theta_dot0 * theta_dot0 + omega * omega * (theta - theta0) * (theta + theta0)
+
+
+def leg_force_per_mass(model: str, gravity: float, leg_length: float,
+                       theta: float, theta_dot: float) -> float:
+    """Normal leg force divided by mass, g cos(theta) - l theta_dot^2 [m/s^2].
+
+    The unilateral contact needs this to stay >= 0; the same expression is
+    used for both stance models.
+    """
+    return gravity * math.cos(theta) - leg_length * theta_dot * theta_dot
+
+
+# ---------------------------------------------------------------------------
+# nonlinear time integrals (Carlson form)
+# ---------------------------------------------------------------------------
+
+def _g_integral(u: np.ndarray | float, h: float) -> np.ndarray | float:
+    """G(u) = int_0^u dx / sqrt(h + sin^2 x) for h > 0, |u| <= pi/2.
+
+    G(u) = sin(u) R_F(h cos^2 u, h + sin^2 u, h).
+    """
+    s = np.sin(u)
+    c = np.cos(u)
+    return s * elliprf(h * c * c, h + s * s, h)
+
+
+def _h_integral(big_u: np.ndarray | float, h: float) -> np.ndarray | float:
+    """H(U) = int_{u_t}^{U} dx / sqrt(sin^2 x + h) for h < 0, u_t <= U <= pi/2.
+
+    u_t = asin(sqrt(-h)) is the turning point.  With m = 1 + h,
+    H(U) = K(m) - F(beta|m), sin(beta) = cos(U)/sqrt(m), and
+    F(beta|m) = sin(beta) R_F(cos^2 beta, 1 - m sin^2 beta, 1) where
+    cos^2 beta = (sin^2 U + h)/(1 + h) and 1 - m sin^2 beta = sin^2 U.
+    """
+    m = 1.0 + h
+    s = np.sin(big_u)
+    c = np.cos(big_u)
+    cos2_beta = np.maximum((s * s + h) / m, 0.0)
+    f = (c / math.sqrt(m)) * elliprf(cos2_beta, s * s, 1.0)
+    return ellipkm1(-h) - f
+
+
+def _h_integral_scalar(big_u: float, h: float) -> float:
+    return float(_h_integral(big_u, h))
+
+
+def _g_integral_scalar(u: float, h: float) -> float:
+    s = math.sin(u)
+    c = math.cos(u)
+    return s * float(elliprf(h * c * c, h + s * s, h))
+
+
+# ---------------------------------------------------------------------------
+# time along a stance path
+# ---------------------------------------------------------------------------
+
+def heads_to_top(theta: float, direction: int) -> bool:
+    """True if moving in ``direction`` (+1 downhill, -1 uphill) decreases |theta|."""
+    return theta * direction < 0.0
+
+
+def path_time(model: str, omega: float, theta0: float, theta_dot0: float,
+              theta: float, theta_dot: float) -> float:
+    """Time [s] from state (theta0, theta_dot0) to (theta, theta_dot) on one stance.
+
+    The two states must lie on the same energy level; the sign of ``theta_dot``
+    selects the branch (before or after a turning point).  Returns ``inf`` if
+    the state is never reached.
+    """
+    if model == LINEAR:
+        return _linear_path_time(omega, theta0, theta_dot0, theta, theta_dot)
+    return _nonlinear_path_time(omega, theta0, theta_dot0, theta, theta_dot)
+
+
+def _linear_path_time(omega: float, theta0: float, v0: float,
+                      theta: float, v: float) -> float:
+    # xi = omega*theta + theta_dot grows as e^{omega t}; eta decays as e^{-omega t}.
+    # Use xi when starting forward and eta when starting backward: the
+    # quantity that does not cancel at the start.
+    if v0 > 0.0 or (v0 == 0.0 and theta0 > 0.0):
+        a0 = omega * theta0 + v0
+        diff = omega * (theta - theta0) + _velocity_difference(omega, theta0, v0, theta, v)
+        ratio = diff / a0
+        sign = 1.0
+    else:
+        a0 = omega * theta0 - v0
+        diff = omega * (theta - theta0) - _velocity_difference(omega, theta0, v0, theta, v)
+        ratio = diff / a0
+        sign = -1.0
+    if not ratio > -1.0:
+        return math.inf
+    t = sign * math.log1p(ratio) / omega
+    return t if t >= 0.0 else math.inf
+
+
+def _velocity_difference(omega: float, theta0: float, v0: float,
+                         theta: float, v: float) -> float:
+    """v - v0 on a linear-stance energy level, without cancellation."""
+    if v * v0 > 0.0:
+        return omega * omega * (theta - theta0) * (theta + theta0) / (v + v0)
+    return v - v0
+
+
+def _nonlinear_path_time(omega: float, theta0: float, v0: float,
+                         theta: float, v: float) -> float:
+    h = margin(NONLINEAR, omega, theta0, v0)
+    u0 = theta0 / 2.0
+    u = theta / 2.0
+    if h > 0.0:
+        # Monotone: theta_dot never vanishes.
+        if v * v0 < 0.0 or (theta - theta0) * v0 < 0.0:
+            return math.inf
+        return abs(_g_integral_scalar(u, h) - _g_integral_scalar(u0, h)) / omega
+    if h == 0.0:
+        # Separatrix: the upright posture is approached asymptotically.
+        if theta * theta0 <= 0.0 and theta != theta0:
+            return math.inf
+        return abs(math.log(math.tan(abs(u) / 2.0) / math.tan(abs(u0) / 2.0))) / omega
+    # h < 0: theta keeps its sign, with one turning point closest to upright.
+    if theta * theta0 <= 0.0:
+        return math.inf
+    h0 = _h_integral_scalar(abs(u0), h)
+    h1 = _h_integral_scalar(abs(u), h)
+    toward0 = heads_to_top(theta0, 1 if v0 > 0.0 else -1) if v0 != 0.0 else False
+    toward1 = heads_to_top(theta, 1 if v > 0.0 else -1) if v != 0.0 else False
+    if toward0:
+        if toward1:
+            # Both before the turning point: |u| must be nearer upright.
+            return (h0 - h1) / omega if h1 <= h0 else math.inf
+        return (h0 + h1) / omega
+    if toward1:
+        return math.inf
+    return (h1 - h0) / omega if h1 >= h0 else math.inf
+
+
+# ---------------------------------------------------------------------------
+# sampling inside a stance
+# ---------------------------------------------------------------------------
+
+def sample(model: str, omega: float, theta0: float, theta_dot0: float,
+           t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """State (theta [rad], theta_dot [rad/s]) at times ``t`` [s] after (theta0, theta_dot0).
+
+    Linear: the closed form e^{A t} of eq. (4.055).  Nonlinear: the inverse of
+    the elliptic time integral by a safeguarded Newton iteration to round-off;
+    theta_dot is taken from energy conservation, so the nonlinear energy is
+    constant across samples to round-off.
+    """
+    t = np.asarray(t, dtype=float)
+    if model == LINEAR:
+        ch = np.cosh(omega * t)
+        sh = np.sinh(omega * t)
+        theta = theta0 * ch + theta_dot0 / omega * sh
+        theta_dot = theta0 * omega * sh + theta_dot0 * ch
+        return theta, theta_dot
+    return _nonlinear_sample(omega, theta0, theta_dot0, t)
+
+
+def _direction(theta0: float, theta_dot0: float) -> int:
+    if theta_dot0 > 0.0:
+        return 1
+    if theta_dot0 < 0.0:
+        return -1
+    return 1 if theta0 > 0.0 else (-1 if theta0 < 0.0 else 0)
+
+
+def _nonlinear_sample(omega: float, theta0: float, v0: float,
+                      t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    h = margin(NONLINEAR, omega, theta0, v0)
+    direction = _direction(theta0, v0)
+    if direction == 0:
+        return np.full_like(t, theta0), np.zeros_like(t)
+    u0 = theta0 / 2.0
+    if h > 0.0:
+        target = _g_integral_scalar(u0, h) + direction * omega * t
+        # G is odd and increasing; bracket in (-pi/2, pi/2).
+        lo = np.full_like(t, -math.pi / 2.0)
+        hi = np.full_like(t, math.pi / 2.0)
+        u = _newton(lambda x: _g_integral(x, h) - target,
+                    lambda x: 1.0 / np.sqrt(h + np.sin(x) ** 2),
+                    np.clip(u0 + direction * omega * t * math.sqrt(h + math.sin(u0) ** 2),
+                            -math.pi / 2.0, math.pi / 2.0),
+                    lo, hi)
+        theta = 2.0 * u
+        theta_dot = direction * 2.0 * omega * np.sqrt(h + np.sin(u) ** 2)
+        return theta, theta_dot
+    side = 1.0 if theta0 > 0.0 else -1.0
+    abs_u0 = abs(u0)
+    u_turn = math.asin(math.sqrt(-h)) if h < 0.0 else 0.0
+    toward = heads_to_top(theta0, direction)
+    h0 = _h_integral_scalar(abs_u0, h) if h < 0.0 else 0.0
+    # tau = H(|u|) along the path: decreasing before the turn, increasing after.
+    tau = np.abs(h0 - omega * t) if toward else h0 + omega * t
+    after_turn = (omega * t > h0) if toward else np.ones_like(t, dtype=bool)
+    if h == 0.0:
+        # Separatrix: ln tan(|u|/2) is linear in time.
+        log_tan0 = math.log(math.tan(abs_u0 / 2.0))
+        sgn = -1.0 if toward else 1.0
+        big_u = 2.0 * np.arctan(np.exp(log_tan0 + sgn * omega * t))
+    else:
+        lo = np.full_like(t, u_turn)
+        hi = np.full_like(t, math.pi / 2.0)
+        guess = np.clip(np.full_like(t, abs_u0), u_turn, math.pi / 2.0)
+        big_u = _newton(lambda x: _h_integral(x, h) - tau,
+                        lambda x: 1.0 / np.sqrt(np.maximum(np.sin(x) ** 2 + h, 1e-300)),
+                        guess, lo, hi)
+    theta = side * 2.0 * big_u
+    speed = 2.0 * omega * np.sqrt(np.maximum(h + np.sin(big_u) ** 2, 0.0))
+    # Before the turn the wheel moves toward upright (opposite to its side).
+    moving_sign = np.where(after_turn, side, -side)
+    return theta, moving_sign * speed
+
+
+def _newton(f, df, x, lo, hi, iterations: int = 100) -> np.ndarray:
+    """Vectorized Newton iteration safeguarded by bisection on [lo, hi].
+
+    ``f`` must be increasing on the bracket.  Converges to round-off.
+    """
+    x = np.array(x, dtype=float)
+    lo = np.array(lo, dtype=float)
+    hi = np.array(hi, dtype=float)
+    for _ in range(iterations):
+        fx = f(x)
+        pos = fx > 0.0
+        hi = np.where(pos, x, hi)
+        lo = np.where(pos, lo, x)
+        with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+            step = fx / df(x)
+        x_new = x - step
+        bad = ~((x_new > lo) & (x_new < hi)) | ~np.isfinite(x_new)
+        x_new = np.where(bad, 0.5 * (lo + hi), x_new)
+        done = np.all((np.abs(x_new - x) <= 4e-16 * np.maximum(1.0, np.abs(x)))
+                      | (hi - lo <= 4e-16 * np.maximum(1.0, np.abs(x))))
+        x = x_new
+        if done:
+            break
+    return x
