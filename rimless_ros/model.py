@@ -208,6 +208,27 @@ def _liftoff_angle(model: str, params: WheelParams, theta0: float, theta_dot0: f
     return side * brentq(force, lower, abs(target), xtol=1e-300, rtol=1e-15, maxiter=200)
 
 
+def next_foot(foot_x: float, foot_z: float, theta_minus: float, theta_plus: float,
+              leg_length: float, leg_length_next: Optional[float] = None) -> tuple:
+    """World position [m] of the new stance foot after an impact.
+
+    The hub stays where it is, hub = foot + l (sin(theta^-), cos(theta^-)),
+    and the new foot is at hub - l (sin(theta^+), cos(theta^+)).  With
+    unchanged parameters this is the spoke alpha ahead (behind, for a
+    backward impact) landing on the slope, 2 l sin(alpha/2) further along it.
+    """
+    l_next = leg_length if leg_length_next is None else leg_length_next
+    hub_x = foot_x + leg_length * math.sin(theta_minus)
+    hub_z = foot_z + leg_length * math.cos(theta_minus)
+    return hub_x - l_next * math.sin(theta_plus), hub_z - l_next * math.cos(theta_plus)
+
+
+def initial_foot(params: WheelParams) -> tuple:
+    """World foot position [m] that puts the hub of the first stance at the origin."""
+    return (-params.leg_length * math.sin(params.theta_plus),
+            -params.leg_length * math.cos(params.theta_plus))
+
+
 def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
     """True if speed ``theta_dot`` at a double-support posture passes neither barrier.
 
@@ -314,9 +335,9 @@ class HybridSimulator:
         self.reason = 'walking'
         self.rest_time: Optional[float] = None
         self.flight_state: Optional[Dict[str, float]] = None
+        foot_x, foot_z = initial_foot(params)
         self.stance = solve_stance(params, self.model, 0.0, params.theta_plus, theta_dot0,
-                                   foot_x=-params.leg_length * math.sin(params.theta_plus),
-                                   foot_z=-params.leg_length * math.cos(params.theta_plus))
+                                   foot_x=foot_x, foot_z=foot_z)
         self._check_terminal_stance()
 
     @property
@@ -375,14 +396,12 @@ class HybridSimulator:
                         theta_dot_plus=theta_dot_plus, period=st.duration, direction=st.end,
                         alpha=p.alpha, phi=p.phi, alpha_next=new_params.alpha,
                         phi_next=new_params.phi)
-        l_ = p.leg_length
-        hub_x = st.foot_x + l_ * math.sin(st.theta_end)
-        hub_z = st.foot_z + l_ * math.cos(st.theta_end)
+        foot_x, foot_z = next_foot(st.foot_x, st.foot_z, st.theta_end, theta_plus,
+                                   p.leg_length, new_params.leg_length)
         self.stance = solve_stance(
             new_params, self.model, st.t_end, theta_plus, theta_dot_plus,
             wheel_offset=st.wheel_offset + st.theta_end - theta_plus,
-            foot_x=hub_x - new_params.leg_length * math.sin(theta_plus),
-            foot_z=hub_z - new_params.leg_length * math.cos(theta_plus))
+            foot_x=foot_x, foot_z=foot_z)
         if trapped(new_params, self.model, theta_dot_plus):
             self.status = AT_REST
             self.rest_time = st.t_end + rocking_rest_time(new_params, self.model, theta_plus,
