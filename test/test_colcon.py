@@ -56,6 +56,12 @@ def test_colcon_build(tmp_path):
     share = prefix / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
     assert (share / PACKAGE / 'package.xml').is_file()
+    for subdir, suffix in (('config', '.yaml'), ('launch', '.launch.py')):
+        wanted = sorted(
+            f for f in os.listdir(os.path.join(ROOT, subdir)) if f.endswith(suffix)
+        ) if os.path.isdir(os.path.join(ROOT, subdir)) else []
+        for name in wanted:
+            assert (share / PACKAGE / subdir / name).is_file(), name
 
     pyver = 'python%d.%d' % sys.version_info[:2]
     site = prefix / 'lib' / pyver / 'site-packages'
