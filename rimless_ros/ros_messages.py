@@ -1,0 +1,200 @@
+"""Wire format of the rimless topics, shared by the nodes, the recorder and replay.
+
+Only standard message types are used, so ``ros2 topic echo`` works without
+building this package.  The impact record is a ``sensor_msgs/JointState``
+used as a labelled vector: ``name`` holds the field labels of
+:data:`IMPACT_FIELDS` and ``position`` the values; ``header.stamp`` is the
+impact time (sim time).
+
+The parsing functions use duck typing (attributes ``name``, ``position``,
+``velocity``, ``header.stamp.sec/nanosec``, ``values[].key/value``), so they
+accept rclpy messages and messages deserialized by ``rosbags`` alike.  The
+ROS message classes are imported only by the ``build_*`` functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import random
+from typing import Any, Dict, Optional, Sequence, Tuple
+
+from rimless_ros.model import BACKWARD, FORWARD, Impact
+from rimless_ros.params import WheelParams
+
+JOINT_NAMES = ('stance_leg', 'wheel')
+"""``/joint_states`` names: stance-leg angle theta and accumulated wheel rotation."""
+
+IMPACT_FIELDS = ('step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+                 'theta_dot_plus', 'period', 'direction', 'alpha', 'phi', 'alpha_next',
+                 'phi_next', 'mass', 'leg_length', 'gravity', 'linear_model', 'run_id')
+"""Labels (``name``) and order of the values (``position``) of ``/rimless/impact``."""
+
+STATUS_KEYS = ('status', 'reason', 'step', 'time', 'alpha', 'phi', 'mass', 'leg_length',
+               'gravity', 'model', 'theta_dot0', 'paused', 'run_id', 'pending_alpha',
+               'pending_phi')
+"""KeyValue keys of ``/rimless/status`` (diagnostic_msgs/DiagnosticStatus)."""
+
+TOPIC_JOINT_STATES = '/joint_states'
+TOPIC_CLOCK = '/clock'
+TOPIC_IMPACT = '/rimless/impact'
+TOPIC_STATUS = '/rimless/status'
+TOPIC_DIAGNOSTICS = '/diagnostics'
+ANALYSIS_PREFIX = '/rimless/analysis/'
+
+
+def new_run_id() -> int:
+    """Random run identifier < 2**31 (exact as float64), drawn at start and reset."""
+    return random.SystemRandom().randrange(1, 2 ** 31)
+
+
+@dataclass(frozen=True)
+class ImpactRecord:
+    """An impact as carried on ``/rimless/impact``: the core impact plus context."""
+
+    impact: Impact
+    mass: float
+    leg_length: float
+    gravity: float
+    model: str
+    run_id: int
+
+    @property
+    def params(self) -> WheelParams:
+        """Parameters of the stance that ended in this impact."""
+        return WheelParams(alpha=self.impact.alpha, phi=self.impact.phi, mass=self.mass,
+                           leg_length=self.leg_length, gravity=self.gravity)
+
+    @property
+    def params_next(self) -> WheelParams:
+        """Parameters of the stance that begins with this impact."""
+        return WheelParams(alpha=self.impact.alpha_next, phi=self.impact.phi_next,
+                           mass=self.mass, leg_length=self.leg_length, gravity=self.gravity)
+
+
+def impact_values(record: ImpactRecord) -> Tuple[float, ...]:
+    """The ``position`` vector of an impact message, in :data:`IMPACT_FIELDS` order."""
+    i = record.impact
+    return (float(i.step), i.time, i.theta_minus, i.theta_dot_minus, i.theta_plus,
+            i.theta_dot_plus, i.period, 1.0 if i.direction == FORWARD else -1.0, i.alpha,
+            i.phi, i.alpha_next, i.phi_next, record.mass, record.leg_length, record.gravity,
+            1.0 if record.model == 'linear' else 0.0, float(record.run_id))
+
+
+class MessageFormatError(ValueError):
+    """A message does not have the documented layout."""
+
+
+def parse_impact(msg: Any) -> ImpactRecord:
+    """Decode a ``/rimless/impact`` JointState (rclpy or rosbags message)."""
+    names = list(msg.name)
+    values = list(msg.position)
+    if len(names) != len(values):
+        raise MessageFormatError(
+            f'impact message has {len(names)} names but {len(values)} values')
+    data: Dict[str, float] = dict(zip(names, values))
+    missing = [f for f in IMPACT_FIELDS if f not in data]
+    if missing:
+        raise MessageFormatError(f'impact message lacks fields {missing}')
+    impact = Impact(step=int(data['step']), time=data['time'],
+                    theta_minus=data['theta_minus'], theta_dot_minus=data['theta_dot_minus'],
+                    theta_plus=data['theta_plus'], theta_dot_plus=data['theta_dot_plus'],
+                    period=data['period'],
+                    direction=FORWARD if data['direction'] > 0.0 else BACKWARD,
+                    alpha=data['alpha'], phi=data['phi'], alpha_next=data['alpha_next'],
+                    phi_next=data['phi_next'])
+    return ImpactRecord(impact=impact, mass=data['mass'], leg_length=data['leg_length'],
+                        gravity=data['gravity'],
+                        model='linear' if data['linear_model'] > 0.5 else 'nonlinear',
+                        run_id=int(data['run_id']))
+
+
+def stamp_to_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time -> seconds (float)."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def seconds_to_stamp_fields(t: float) -> Tuple[int, int]:
+    """Seconds -> (sec, nanosec), rounding to the nearest nanosecond."""
+    total = int(round(t * 1e9))
+    return total // 1_000_000_000, total % 1_000_000_000
+
+
+def parse_joint_state(msg: Any) -> Optional[Tuple[float, float, float, float]]:
+    """Decode ``/joint_states`` -> (t [s], theta, wheel_rotation, theta_dot), or None.
+
+    Returns None for a JointState that does not carry the ``stance_leg`` joint
+    (another publisher on the same topic).
+    """
+    names = list(msg.name)
+    if JOINT_NAMES[0] not in names:
+        return None
+    k = names.index(JOINT_NAMES[0])
+    pos = list(msg.position)
+    vel = list(msg.velocity)
+    theta = float(pos[k])
+    theta_dot = float(vel[k]) if k < len(vel) else math.nan
+    wheel = float(pos[names.index(JOINT_NAMES[1])]) if JOINT_NAMES[1] in names else math.nan
+    return stamp_to_seconds(msg.header.stamp), theta, wheel, theta_dot
+
+
+def parse_status(msg: Any) -> Dict[str, str]:
+    """Decode ``/rimless/status`` KeyValues into a dict of strings (+ 'message')."""
+    out = {kv.key: kv.value for kv in msg.values}
+    out.setdefault('status', msg.message)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# builders (import ROS message classes lazily)
+# ---------------------------------------------------------------------------
+
+def build_impact(record: ImpactRecord) -> Any:
+    """Build the ``/rimless/impact`` sensor_msgs/JointState."""
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_fields(
+        record.impact.time)
+    msg.name = list(IMPACT_FIELDS)
+    msg.position = list(impact_values(record))
+    return msg
+
+
+def build_joint_state(t: float, theta: float, wheel_rotation: float,
+                      theta_dot: float) -> Any:
+    """Build one ``/joint_states`` message stamped with sim time ``t`` [s]."""
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_fields(t)
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(theta), float(wheel_rotation)]
+    msg.velocity = [float(theta_dot), float(theta_dot)]
+    return msg
+
+
+def build_status(values: Dict[str, Any], level_for: Optional[Dict[str, int]] = None) -> Any:
+    """Build the ``/rimless/status`` diagnostic_msgs/DiagnosticStatus from ``values``."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    msg = DiagnosticStatus()
+    status = str(values.get('status', ''))
+    levels = level_for or {'walking': DiagnosticStatus.OK, 'at_rest': DiagnosticStatus.WARN,
+                           'flight': DiagnosticStatus.ERROR}
+    msg.level = levels.get(status, DiagnosticStatus.STALE)
+    msg.name = 'rimless simulator'
+    msg.message = status
+    msg.hardware_id = 'rimless_ros'
+    msg.values = [KeyValue(key=k, value=_text(values.get(k))) for k in STATUS_KEYS]
+    return msg
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return ''
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def values_of(msg: Any, fields: Sequence[str] = IMPACT_FIELDS) -> Dict[str, float]:
+    """Name -> value of a labelled JointState (for display and tests)."""
+    return dict(zip(msg.name, msg.position))
