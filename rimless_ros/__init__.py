@@ -1,4 +1,5 @@
-"""rimless_ros: simulation and stability analysis of the passive rimless wheel.
+"""
+rimless_ros: simulation and stability analysis of the passive rimless wheel.
 
 The physics follows F. Asano, "Stability Principle Underlying Passive Dynamic
 Walking of Rimless Wheel" (equation numbers in docstrings refer to it).  The

@@ -1,4 +1,5 @@
-"""The ``rimless`` command line: a thin front end over the core modules.
+"""
+The ``rimless`` command line: a thin front end over the core modules.
 
 Subcommands::
 
@@ -277,7 +278,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def sweep_summary(alpha: Any, phi: Any, maps: Dict[str, Any]) -> Dict[str, Any]:
-    """Counts and ranges of a sweep (JSON-ready)."""
+    """Summarize a sweep: counts and ranges (JSON-ready)."""
     import numpy as np
     exists = maps['phi_min_nonlinear'] < maps['phi_max']
     alpha_crit: Optional[float] = None

@@ -1,4 +1,5 @@
-"""Hybrid (stance + impact) dynamics of the rimless wheel, solved exactly.
+"""
+Hybrid (stance + impact) dynamics of the rimless wheel, solved exactly.
 
 A stance phase keeps the stance-leg angle theta in the interval
 [phi - alpha/2, phi + alpha/2] (both ends are double-support postures):
@@ -53,14 +54,16 @@ FORWARD = 'forward'
 BACKWARD = 'backward'
 
 REST_SPEED_FRACTION = 1e-9
-"""Below |theta_dot| = REST_SPEED_FRACTION * omega the remaining rocking
+"""
+Below |theta_dot| = REST_SPEED_FRACTION * omega the remaining rocking
 bounces are summed with the small-speed closed form t = 2 v / (omega^2 |sin
 theta|) (relative error O(v^2))."""
 
 
 @dataclass(frozen=True)
 class Impact:
-    """One impact (a step).  Angles in rad, rates in rad/s, times in s.
+    """
+    One impact (a step).  Angles in rad, rates in rad/s, times in s.
 
     ``alpha``/``phi`` are those of the stance that ended (they define the
     impact map); ``alpha_next``/``phi_next`` those of the stance that begins.
@@ -87,7 +90,8 @@ class Impact:
 
 @dataclass(frozen=True)
 class Stance:
-    """One stance phase, exactly solved from its initial state.
+    """
+    One stance phase, exactly solved from its initial state.
 
     Attributes
     ----------
@@ -137,7 +141,7 @@ class Stance:
         return flow.sample(self.model, self.params.omega, self.theta0, self.theta_dot0, t)
 
     def leg_force(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
-        """Normal leg force m (g cos(theta) - l theta_dot^2) [N]."""
+        """Return the normal leg force m (g cos(theta) - l theta_dot^2) [N]."""
         p = self.params
         return p.mass * (p.gravity * np.cos(theta) - p.leg_length * np.asarray(theta_dot) ** 2)
 
@@ -145,7 +149,8 @@ class Stance:
 def solve_stance(params: WheelParams, model: str, t0: float, theta0: float,
                  theta_dot0: float, wheel_offset: float = 0.0,
                  foot_x: float = 0.0, foot_z: float = 0.0) -> Stance:
-    """Solve one stance phase from (theta0, theta_dot0) to its end event.
+    """
+    Solve one stance phase from (theta0, theta_dot0) to its end event.
 
     The end event is the first of: a forward impact at alpha/2 + phi, a
     backward impact at phi - alpha/2, or lift-off (leg force reaching zero).
@@ -153,8 +158,9 @@ def solve_stance(params: WheelParams, model: str, t0: float, theta0: float,
     omega = params.omega
     lo, hi = params.theta_plus, params.theta_minus
     g, l_ = params.gravity, params.leg_length
-    base = dict(params=params, model=model, t0=t0, theta0=theta0, theta_dot0=theta_dot0,
-                wheel_offset=wheel_offset, foot_x=foot_x, foot_z=foot_z)
+    base = {'params': params, 'model': model, 't0': t0, 'theta0': theta0,
+            'theta_dot0': theta_dot0, 'wheel_offset': wheel_offset, 'foot_x': foot_x,
+            'foot_z': foot_z}
     if flow.leg_force_per_mass(model, g, l_, theta0, theta_dot0) < 0.0:
         return Stance(end=FLIGHT, duration=0.0, theta_end=theta0, theta_dot_end=theta_dot0,
                       **base)
@@ -187,7 +193,8 @@ def solve_stance(params: WheelParams, model: str, t0: float, theta0: float,
 
 def _liftoff_angle(model: str, params: WheelParams, theta0: float, theta_dot0: float,
                    target: float) -> float:
-    """Angle between the stance start and ``target`` where the leg force is zero.
+    """
+    Angle between the stance start and ``target`` where the leg force is zero.
 
     The leg force per mass decreases with |theta| on an energy level
     (nonlinear: g (3 cos(theta) - 2 - 4 h); linear: g (cos(theta) - theta^2 -
@@ -210,7 +217,8 @@ def _liftoff_angle(model: str, params: WheelParams, theta0: float, theta_dot0: f
 
 def next_foot(foot_x: float, foot_z: float, theta_minus: float, theta_plus: float,
               leg_length: float, leg_length_next: Optional[float] = None) -> tuple:
-    """World position [m] of the new stance foot after an impact.
+    """
+    World position [m] of the new stance foot after an impact.
 
     The hub stays where it is, hub = foot + l (sin(theta^-), cos(theta^-)),
     and the new foot is at hub - l (sin(theta^+), cos(theta^+)).  With
@@ -230,7 +238,8 @@ def initial_foot(params: WheelParams) -> tuple:
 
 
 def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
-    """True if speed ``theta_dot`` at a double-support posture passes neither barrier.
+    """
+    Tell whether speed ``theta_dot`` at a double-support posture passes neither barrier.
 
     The barriers over the two feet are m g l (1 - cos(theta)) (nonlinear) or
     m g l theta^2 / 2 (linear) at theta = phi -/+ alpha/2; both exist only if
@@ -245,7 +254,8 @@ def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
 
 
 def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: float) -> float:
-    """Time [s] for a trapped wheel to come to rest from a post-impact state.
+    """
+    Time [s] for a trapped wheel to come to rest from a post-impact state.
 
     Sums the remaining Zeno bounces: each excursion from posture ``theta`` with
     speed v toward upright and back takes path_time, and each impact scales
@@ -272,7 +282,8 @@ def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: floa
 
 
 def default_theta_dot0(params: WheelParams, model: str) -> float:
-    """Default initial rate [rad/s] at theta^+ = phi - alpha/2.
+    """
+    Return the default initial rate [rad/s] at theta^+ = phi - alpha/2.
 
     Where ``model`` has a gait: theta_dot^+_eq + min(theta_dot^+_eq / 2,
     (v_max - theta_dot^+_eq) / 2), i.e. up to 1.5 x the steady rate but
@@ -299,7 +310,8 @@ def default_theta_dot0(params: WheelParams, model: str) -> float:
 
 
 class HybridSimulator:
-    """Step-by-step exact hybrid simulation, usable live (ROS node) or in batch.
+    """
+    Step-by-step exact hybrid simulation, usable live (ROS node) or in batch.
 
     Parameters
     ----------
@@ -356,7 +368,7 @@ class HybridSimulator:
 
     @property
     def done(self) -> bool:
-        """True once the status is terminal (``at_rest`` or ``flight``)."""
+        """Tell whether the status is terminal (``at_rest`` or ``flight``)."""
         return self.status != WALKING
 
     def _check_terminal_stance(self) -> None:
@@ -376,7 +388,8 @@ class HybridSimulator:
                            'at rest: zero energy margin, approaches upright asymptotically')
 
     def step(self) -> Optional[Impact]:
-        """Advance to the end of the current stance; return the impact, if any.
+        """
+        Advance to the end of the current stance; return the impact, if any.
 
         Returns ``None`` (and sets :attr:`status`) when the stance ends in
         lift-off or rest instead of an impact.
@@ -426,7 +439,8 @@ def check_theta_dot0(value: object) -> float:
 
 @dataclass
 class SimulationResult:
-    """Outcome of :func:`simulate`.
+    """
+    Outcome of :func:`simulate`.
 
     ``status`` is one of :data:`STATUSES`; ``reason`` explains it.
     ``rest_time`` [s] is set for ``at_rest``; ``flight`` holds the lift-off
@@ -467,7 +481,8 @@ class SimulationResult:
 
 def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
              theta_dot0: Optional[float] = None, keep_stances: bool = True) -> SimulationResult:
-    """Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
+    """
+    Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
 
     ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.
     """

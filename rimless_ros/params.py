@@ -1,4 +1,5 @@
-"""Physical parameters of the rimless wheel and their validation.
+"""
+Physical parameters of the rimless wheel and their validation.
 
 Symbols follow the paper (Fig. 1): ``m`` mass [kg], ``l`` leg length [m],
 ``g`` gravity [m/s^2], ``alpha`` the angle between adjacent legs [rad] and
@@ -24,7 +25,8 @@ class ParameterError(ValueError):
 
 
 def phi_limit(alpha: float) -> float:
-    """Largest slope magnitude |phi| [rad] for which the impact posture is valid.
+    """
+    Largest slope magnitude |phi| [rad] for which the impact posture is valid.
 
     Both the pre-impact angle theta^- = alpha/2 + phi and the post-impact angle
     theta^+ = phi - alpha/2 must keep the hub above its foot
@@ -82,7 +84,8 @@ def check_model(value: Any) -> str:
 
 @dataclass(frozen=True)
 class WheelParams:
-    """Validated parameters of a rimless wheel.
+    """
+    Validated parameters of a rimless wheel.
 
     Attributes
     ----------

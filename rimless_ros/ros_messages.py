@@ -1,4 +1,5 @@
-"""Wire format of the rimless topics, shared by the nodes, the recorder and replay.
+"""
+Wire format of the rimless topics, shared by the nodes, the recorder and replay.
 
 Only standard message types are used, so ``ros2 topic echo`` works without
 building this package.  The impact record is a ``sensor_msgs/JointState``
@@ -73,7 +74,7 @@ class ImpactRecord:
 
 
 def impact_values(record: ImpactRecord) -> Tuple[float, ...]:
-    """The ``position`` vector of an impact message, in :data:`IMPACT_FIELDS` order."""
+    """Return the ``position`` vector of an impact message, in :data:`IMPACT_FIELDS` order."""
     i = record.impact
     return (float(i.step), i.time, i.theta_minus, i.theta_dot_minus, i.theta_plus,
             i.theta_dot_plus, i.period, 1.0 if i.direction == FORWARD else -1.0, i.alpha,
@@ -121,7 +122,8 @@ def seconds_to_stamp_fields(t: float) -> Tuple[int, int]:
 
 
 def parse_joint_state(msg: Any) -> Optional[Tuple[float, float, float, float]]:
-    """Decode ``/joint_states`` -> (t [s], theta, wheel_rotation, theta_dot), or None.
+    """
+    Decode ``/joint_states`` -> (t [s], theta, wheel_rotation, theta_dot), or None.
 
     Returns None for a JointState that does not carry the ``stance_leg`` joint
     (another publisher on the same topic).

@@ -1,4 +1,5 @@
-"""Exact stance-phase flows of the rimless wheel (no numerical integration).
+"""
+Exact stance-phase flows of the rimless wheel (no numerical integration).
 
 Two models of the stance leg angle theta [rad] (from the vertical, positive
 downhill), with omega = sqrt(g/l) [1/s]:
@@ -40,7 +41,8 @@ NONLINEAR = 'nonlinear'
 # ---------------------------------------------------------------------------
 
 def margin(model: str, omega: float, theta: float, theta_dot: float) -> float:
-    """Energy margin over the mid-stance barrier (sign tells pass / turn back).
+    """
+    Energy margin over the mid-stance barrier (sign tells pass / turn back).
 
     nonlinear: h = theta_dot^2/(4 omega^2) - sin^2(theta/2) [-]
     (equals (E - P_max)/(2 m g l));
@@ -53,7 +55,8 @@ def margin(model: str, omega: float, theta: float, theta_dot: float) -> float:
 
 def speed_squared_at(model: str, omega: float, theta0: float, theta_dot0: float,
                      theta: float) -> float:
-    """theta_dot^2 [rad^2/s^2] at angle ``theta`` on the stance through (theta0, theta_dot0).
+    """
+    theta_dot^2 [rad^2/s^2] at angle ``theta`` on the stance through (theta0, theta_dot0).
 
     Written with differences of angles so that it is exact to round-off even
     when the two angles are close (energy conservation, eq. 3.05).
@@ -66,7 +69,8 @@ def speed_squared_at(model: str, omega: float, theta0: float, theta_dot0: float,
 
 def leg_force_per_mass(model: str, gravity: float, leg_length: float,
                        theta: float, theta_dot: float) -> float:
-    """Normal leg force divided by mass, g cos(theta) - l theta_dot^2 [m/s^2].
+    """
+    Return the normal leg force per mass, g cos(theta) - l theta_dot^2 [m/s^2].
 
     The unilateral contact needs this to stay >= 0; the same expression is
     used for both stance models.
@@ -79,7 +83,8 @@ def leg_force_per_mass(model: str, gravity: float, leg_length: float,
 # ---------------------------------------------------------------------------
 
 def _g_integral(u: np.ndarray | float, h: float) -> np.ndarray | float:
-    """G(u) = int_0^u dx / sqrt(h + sin^2 x) for h > 0, |u| <= pi/2.
+    """
+    G(u) = int_0^u dx / sqrt(h + sin^2 x) for h > 0, |u| <= pi/2.
 
     G(u) = sin(u) R_F(h cos^2 u, h + sin^2 u, h).
     """
@@ -89,7 +94,8 @@ def _g_integral(u: np.ndarray | float, h: float) -> np.ndarray | float:
 
 
 def _h_integral(big_u: np.ndarray | float, h: float) -> np.ndarray | float:
-    """H(U) = int_{u_t}^{U} dx / sqrt(sin^2 x + h) for h < 0, u_t <= U <= pi/2.
+    """
+    H(U) = int_{u_t}^{U} dx / sqrt(sin^2 x + h) for h < 0, u_t <= U <= pi/2.
 
     u_t = asin(sqrt(-h)) is the turning point.  With m = 1 + h,
     H(U) = K(m) - F(beta|m), sin(beta) = cos(U)/sqrt(m), and
@@ -119,13 +125,14 @@ def _g_integral_scalar(u: float, h: float) -> float:
 # ---------------------------------------------------------------------------
 
 def heads_to_top(theta: float, direction: int) -> bool:
-    """True if moving in ``direction`` (+1 downhill, -1 uphill) decreases |theta|."""
+    """Tell whether moving in ``direction`` (+1 downhill, -1 uphill) decreases |theta|."""
     return theta * direction < 0.0
 
 
 def path_time(model: str, omega: float, theta0: float, theta_dot0: float,
               theta: float, theta_dot: float) -> float:
-    """Time [s] from state (theta0, theta_dot0) to (theta, theta_dot) on one stance.
+    """
+    Time [s] from state (theta0, theta_dot0) to (theta, theta_dot) on one stance.
 
     The two states must lie on the same energy level; the sign of ``theta_dot``
     selects the branch (before or after a turning point).  Returns ``inf`` if
@@ -159,7 +166,7 @@ def _linear_path_time(omega: float, theta0: float, v0: float,
 
 def _velocity_difference(omega: float, theta0: float, v0: float,
                          theta: float, v: float) -> float:
-    """v - v0 on a linear-stance energy level, without cancellation."""
+    """Return v - v0 on a linear-stance energy level, without cancellation."""
     if v * v0 > 0.0:
         return omega * omega * (theta - theta0) * (theta + theta0) / (v + v0)
     return v - v0
@@ -203,7 +210,8 @@ def _nonlinear_path_time(omega: float, theta0: float, v0: float,
 
 def sample(model: str, omega: float, theta0: float, theta_dot0: float,
            t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """State (theta [rad], theta_dot [rad/s]) at times ``t`` [s] after (theta0, theta_dot0).
+    """
+    State (theta [rad], theta_dot [rad/s]) at times ``t`` [s] after (theta0, theta_dot0).
 
     Linear: the closed form e^{A t} of eq. (4.055).  Nonlinear: the inverse of
     the elliptic time integral by a safeguarded Newton iteration to round-off;
@@ -276,7 +284,8 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
 
 
 def _newton(f, df, x, lo, hi, iterations: int = 100) -> np.ndarray:
-    """Vectorized Newton iteration safeguarded by bisection on [lo, hi].
+    """
+    Vectorized Newton iteration safeguarded by bisection on [lo, hi].
 
     ``f`` must be increasing on the bracket.  Converges to round-off.
     """

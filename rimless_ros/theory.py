@@ -1,4 +1,5 @@
-"""Closed forms of the paper, for both stance models, and the paper's future work.
+"""
+Closed forms of the paper, for both stance models, and the paper's future work.
 
 Section II (return map): epsilon = cos^2 alpha (eq. 2.02), Delta E (eq. 2.02
 nonlinear; m g l alpha phi linearized), K^-_eq = Delta E / (1 - epsilon)
@@ -35,11 +36,10 @@ import math
 from typing import Dict, Optional
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.special import elliprf
-
 from rimless_ros.params import check_model, WheelParams
 from rimless_ros.stance import LINEAR, NONLINEAR
+from scipy.linalg import expm
+from scipy.special import elliprf
 
 ArrayLike = np.ndarray | float
 
@@ -69,7 +69,8 @@ def eigenvalue(alpha: ArrayLike) -> ArrayLike:
 
 
 def delta_e_per_mgl(alpha: ArrayLike, phi: ArrayLike, model: str) -> ArrayLike:
-    """Restored energy per step over m g l [-].
+    """
+    Restored energy per step over m g l [-].
 
     nonlinear: 2 sin(alpha/2) sin(phi), eq. (2.02); linear: alpha phi, the drop
     of P(theta) of eq. (3.01) from phi - alpha/2 to phi + alpha/2.
@@ -81,7 +82,8 @@ def delta_e_per_mgl(alpha: ArrayLike, phi: ArrayLike, model: str) -> ArrayLike:
 
 def theta_dot_minus_eq_raw(alpha: ArrayLike, phi: ArrayLike, omega: float,
                            model: str) -> ArrayLike:
-    """theta_dot^-_eq [rad/s] of the return-map fixed point, NaN where Delta E <= 0.
+    """
+    theta_dot^-_eq [rad/s] of the return-map fixed point, NaN where Delta E <= 0.
 
     From K^-_eq = Delta E / (1 - epsilon) (eq. 2.03) and K = m l^2 theta_dot^2/2.
     This is the fixed point of eq. (2.01); whether the gait exists is
@@ -93,7 +95,8 @@ def theta_dot_minus_eq_raw(alpha: ArrayLike, phi: ArrayLike, omega: float,
 
 
 def phi_min_raw(alpha: ArrayLike, model: str) -> ArrayLike:
-    """Lower bound of the slope [rad] for a gait.
+    """
+    Lower bound of the slope [rad] for a gait.
 
     linear: phi_min = (alpha/2) tan^2(alpha/2) (sec. VI), where F = 1.
     nonlinear: smallest root of A sin(phi) + cos(alpha/2) cos(phi) = 1,
@@ -114,7 +117,8 @@ def phi_min_raw(alpha: ArrayLike, model: str) -> ArrayLike:
 
 
 def phi_max_raw(alpha: ArrayLike) -> ArrayLike:
-    """Upper bound of the slope [rad] for walking (nonlinear steady gait).
+    """
+    Upper bound of the slope [rad] for walking (nonlinear steady gait).
 
     The leg force m (g cos(theta) - l theta_dot^2) is smallest at theta^-_eq;
     with theta_dot^-_eq^2 = 4 omega^2 sin(alpha/2) sin(phi) / sin^2(alpha)
@@ -126,7 +130,8 @@ def phi_max_raw(alpha: ArrayLike) -> ArrayLike:
 
 
 def f_alpha_phi(alpha: ArrayLike, phi: ArrayLike) -> ArrayLike:
-    """F(alpha, phi) = tanh(omega T*) of eqs. (6.01)-(6.02) [-].
+    """
+    F(alpha, phi) = tanh(omega T*) of eqs. (6.01)-(6.02) [-].
 
     F <= 1 with equality at phi_min; for phi < phi_min atanh(F) is finite but
     is *not* a period: no gait exists there (see :func:`step_period_linear_raw`).
@@ -147,7 +152,8 @@ def step_period_linear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) -> Ar
 
 
 def step_period_nonlinear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) -> ArrayLike:
-    """Nonlinear steady step period [s], NaN where theta_dot^+_eq does not pass upright.
+    """
+    Nonlinear steady step period [s], NaN where theta_dot^+_eq does not pass upright.
 
     With h = theta_dot^+^2/(4 omega^2) - sin^2(theta^+/2) > 0 and u = theta/2,
     T = [G(u^-) - G(u^+)] / omega, G(u) = sin(u) R_F(h cos^2 u, h + sin^2 u, h)
@@ -170,7 +176,8 @@ def step_period_nonlinear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) ->
 
 
 def walks_raw(alpha: ArrayLike, phi: ArrayLike, omega: float, model: str) -> ArrayLike:
-    """Whether a steady (1-period) gait exists: the forming condition of walking.
+    """
+    Whether a steady (1-period) gait exists: the forming condition of walking.
 
     The fixed point must pass mid-stance (phi > phi_min of the model) and keep
     a non-negative leg force at theta^-_eq (for the nonlinear model this is
@@ -235,7 +242,8 @@ def phi_max(alpha: float) -> float:
 
 
 def forming_condition(alpha: float) -> Dict[str, float | bool]:
-    """Forming condition of walking for ``alpha``: phi_min < phi < phi_max (nonlinear).
+    """
+    Forming condition of walking for ``alpha``: phi_min < phi < phi_max (nonlinear).
 
     Returns ``phi_min``, ``phi_max`` [rad] and ``exists`` (whether the
     interval is non-empty).
@@ -340,7 +348,8 @@ def nonlinear_energy(params: WheelParams, theta: ArrayLike, theta_dot: ArrayLike
 
 
 def com_path(params: WheelParams, theta: ArrayLike, model: str) -> tuple:
-    """CoM position relative to the foot (sec. III-C) [m].
+    """
+    Return the CoM position relative to the foot (sec. III-C) [m].
 
     nonlinear: (l sin(theta), l cos(theta));
     linear: x_bar = (l/2)(theta sqrt(1 - theta^2) + asin(theta)),
@@ -387,14 +396,17 @@ def model_summary(params: WheelParams, model: str) -> Dict[str, object]:
 
 
 def summary(params: WheelParams) -> Dict[str, object]:
-    """The ``rimless theory --json`` object: params, linear and nonlinear summaries."""
+    """Return the ``rimless theory --json`` object: params, linear and nonlinear summaries."""
     return {'params': params.as_dict(),
             'linear': model_summary(params, LINEAR),
             'nonlinear': model_summary(params, NONLINEAR)}
 
 
 def sweep(alpha: np.ndarray, phi: np.ndarray, omega: float) -> Dict[str, np.ndarray]:
-    """Maps over the grid alpha x phi (1-D arrays, rad), shape (len(alpha), len(phi)).
+    """
+    Map the closed forms over the grid alpha x phi (1-D arrays, rad).
+
+    Arrays have shape (len(alpha), len(phi)).
 
     Keys: ``phi_min_linear``, ``phi_min_nonlinear``, ``phi_max`` (1-D over
     alpha), ``F``, ``t_star`` (linear T*, the paper's Figs. 6-7: NaN for
