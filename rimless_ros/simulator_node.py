@@ -1,0 +1,368 @@
+"""
+ROS 2 node ``simulator``: publishes the exact hybrid simulation live.
+
+Thin glue over :class:`rimless_ros.model.HybridSimulator` (no physics here):
+
+* a wall-clock (steady) timer advances sim time by wall dt * real_time_factor
+  (real_time_factor 0: ``burst_limit`` samples per 1 ms tick);
+* the current stance is sampled on the sim-time grid k / publish_rate
+  (:meth:`Stance.sample`, vectorised) and published on ``/joint_states``
+  (stamp = sim time) and ``/clock``;
+* when sim time passes the end of the stance, ``HybridSimulator.step()`` is
+  called and the impact is published on ``/rimless/impact``;
+* ``/rimless/status`` (latched) at start, on every status change, parameter
+  change, reset and pause; ``/diagnostics`` at 1 Hz.
+
+Parameters and when changes take effect: :mod:`rimless_ros.ros_params` and
+``docs/ros.md``.  Services: ``~/reset`` (std_srvs/Trigger), ``~/pause``
+(std_srvs/SetBool).  The node is the clock source: its timers use the steady
+clock whatever ``use_sim_time`` says.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+from rimless_ros import ros_messages as wire
+from rimless_ros import ros_params
+from rimless_ros.model import HybridSimulator
+from rimless_ros.params import ParameterError
+
+TICK_PERIOD = 0.001
+"""Timer period [s wall] used when samples are due faster than 1 kHz or at rtf 0."""
+MAX_WALL_STEP = 0.1
+"""Largest wall dt [s] one tick accounts for; after a stall sim time falls behind
+instead of publishing a huge burst."""
+IMPACT_DEPTH = 1000
+
+
+def qos_profiles() -> Dict[str, Any]:
+    """Return the QoS of every published topic (REP 2003; see docs/ros.md)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliable = {'reliability': ReliabilityPolicy.RELIABLE, 'history': HistoryPolicy.KEEP_LAST}
+    return {
+        'joint_states': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
+        'clock': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
+        'impact': QoSProfile(depth=IMPACT_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             **reliable),
+        'status': QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable),
+        'diagnostics': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
+    }
+
+
+def _make_node_class() -> type:
+    """Build the Node subclass (deferred so that importing this module needs no rclpy)."""
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.clock import Clock, ClockType
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool, Trigger
+
+    class SimulatorNode(Node):
+        """The ``simulator`` node (see the module docstring)."""
+
+        def __init__(self, node_name: str = 'simulator', **kwargs: Any) -> None:
+            """Declare parameters, validate them, create the simulator and the ROS I/O."""
+            super().__init__(node_name, **kwargs)
+            values: Dict[str, Any] = {}
+            for spec in ros_params.SIMULATOR_PARAMETERS:
+                if spec.name == 'theta_dot0':
+                    continue
+                values[spec.name] = self.declare_parameter(
+                    spec.name, spec.default, spec.descriptor()).value
+            # Sentinel-free default: computed from the start-up parameters.
+            spec = ros_params.SPECS['theta_dot0']
+            default = ros_params.startup_theta_dot0(values)
+            values['theta_dot0'] = self.declare_parameter(
+                'theta_dot0', default, spec.descriptor()).value
+            self._values = ros_params.validate(values)
+            self._sim = HybridSimulator(ros_params.wheel_params(self._values),
+                                        self._values['model'], self._values['theta_dot0'])
+            self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+            qos = qos_profiles()
+            self._pub_js = self.create_publisher(JointState, wire.TOPIC_JOINT_STATES,
+                                                 qos['joint_states'])
+            self._pub_clock = self.create_publisher(ClockMsg, wire.TOPIC_CLOCK, qos['clock'])
+            self._pub_impact = self.create_publisher(JointState, wire.TOPIC_IMPACT,
+                                                     qos['impact'])
+            self._pub_status = self.create_publisher(DiagnosticStatus, wire.TOPIC_STATUS,
+                                                     qos['status'])
+            self._pub_diag = self.create_publisher(DiagnosticArray, wire.TOPIC_DIAGNOSTICS,
+                                                   qos['diagnostics'])
+            self.create_service(Trigger, '~/reset', self._on_reset)
+            self.create_service(SetBool, '~/pause', self._on_pause)
+            self._paused = False
+            self._status_dirty = False
+            self._stopped_reason: Optional[str] = None
+            self._clock_msg = ClockMsg
+            self._time_msg = Time
+            self._result_type = SetParametersResult
+            self._start_run()
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            self._timer = None
+            self._arm_timer()
+            self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
+                                                 clock=self._steady)
+            self.get_logger().info(
+                f'simulating alpha={self._values["alpha"]:g} rad phi={self._values["phi"]:g} '
+                f'rad model={self._values["model"]} run_id={self._run_id}')
+
+        # ----------------------------------------------------------------- runs
+        def _start_run(self) -> None:
+            """Begin a run at t = 0 (start or reset); new run_id."""
+            self._run_id = wire.new_run_id()
+            self._run_theta_dot0 = self._sim.stance.theta_dot0
+            self._sim_time = 0.0
+            self._next_k = 0  # next grid index k: sample at t = k / publish_rate
+            self._last_wall: Optional[float] = None
+            self._stopped_reason = None
+            self._publish_clock(0.0)
+            self._publish_status()
+
+        # ---------------------------------------------------------------- timer
+        def _arm_timer(self) -> None:
+            """(Re)create the tick timer for the current rate and real-time factor."""
+            rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
+            period = TICK_PERIOD if rtf == 0.0 else max(TICK_PERIOD, 1.0 / (rate * rtf))
+            if self._timer is not None:
+                self.destroy_timer(self._timer)
+            self._timer = self.create_timer(period, self._tick, clock=self._steady)
+
+        def _halt_time(self) -> float:
+            """
+            Return the sim time [s] where a finished run stops (inf while walking).
+
+            flight: the lift-off instant (the flight stance is shown up to it);
+            at_rest: the start of the trapped stance (the Zeno rocking that
+            follows is not simulated, see rimless_ros.model).
+            """
+            if not self._sim.done:
+                return math.inf
+            st = self._sim.stance
+            return st.t_end if self._sim.status == 'flight' else st.t0
+
+        def _advancing(self) -> bool:
+            return not (self._paused or self._stopped_reason
+                        or self._sim_time >= self._halt_time())
+
+        def _tick(self) -> None:
+            """Advance sim time and publish the samples and impacts now due."""
+            now = time.monotonic()
+            last, self._last_wall = self._last_wall, now
+            if not self._advancing() or last is None:
+                return
+            rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
+            burst = self._values['burst_limit']
+            if rtf == 0.0:
+                target_k = self._next_k + burst - 1
+                t_target = target_k / rate
+            else:
+                t_target = self._sim_time + min(now - last, MAX_WALL_STEP) * rtf
+                target_k = min(math.floor(t_target * rate), self._next_k + burst - 1)
+                if target_k < math.floor(t_target * rate):
+                    # Burst limit reached: sim time follows the published samples.
+                    t_target = target_k / rate
+            self._advance(t_target, target_k, rate)
+
+        def _advance(self, t_target: float, target_k: int, rate: float) -> None:
+            """Publish grid samples k <= target_k and impacts up to sim time t_target."""
+            was_advancing = True
+            while True:
+                halt = self._halt_time()
+                if t_target >= halt:
+                    t_target = halt
+                    target_k = min(target_k, math.floor(halt * rate))
+                st = self._sim.stance
+                t_end = st.t_end
+                # Samples of this stance: grid times in [t0, t_end] (the impact
+                # instant itself belongs to the stance that ends).
+                last_k = target_k if not math.isfinite(t_end) else min(
+                    target_k, math.floor(t_end * rate))
+                if last_k >= self._next_k:
+                    ks = np.arange(self._next_k, last_k + 1)
+                    self._publish_samples(st, ks / rate)
+                    self._next_k = last_k + 1
+                if t_target < t_end or self._sim.done:
+                    break
+                impact = self._sim.step()
+                if impact is None:
+                    break
+                record = wire.ImpactRecord(
+                    impact=impact, mass=st.params.mass, leg_length=st.params.leg_length,
+                    gravity=st.params.gravity, model=self._sim.model, run_id=self._run_id)
+                self._pub_impact.publish(wire.build_impact(record))
+                self._status_dirty = True
+                max_steps = self._values['max_steps']
+                if max_steps and self._sim.step_index >= max_steps:
+                    self._stopped_reason = f'stopped: max_steps = {max_steps} reached'
+                    t_target = impact.time
+                    break
+            self._sim_time = t_target
+            self._publish_clock(t_target)
+            if self._status_dirty or (was_advancing and not self._advancing()):
+                self._status_dirty = False
+                self._publish_status()
+
+        def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
+            theta, theta_dot = stance.sample(times)
+            theta = np.atleast_1d(theta)
+            theta_dot = np.atleast_1d(theta_dot)
+            frame_id = self._values['frame_id']
+            for t, th, v in zip(times.tolist(), theta.tolist(), theta_dot.tolist()):
+                msg = wire.build_joint_state(t, th, th + stance.wheel_offset, v)
+                msg.header.frame_id = frame_id
+                self._pub_js.publish(msg)
+
+        def _publish_clock(self, t: float) -> None:
+            msg = self._clock_msg()
+            msg.clock.sec, msg.clock.nanosec = wire.seconds_to_stamp_fields(t)
+            self._pub_clock.publish(msg)
+
+        # --------------------------------------------------------------- status
+        def _status_values(self) -> Dict[str, Any]:
+            sim = self._sim
+            p = sim.params
+            pending = sim.pending_params
+            reason = sim.reason if sim.done else (self._stopped_reason or (
+                'paused' if self._paused else 'walking'))
+            return {'status': sim.status, 'reason': reason, 'step': sim.step_index,
+                    'time': self._sim_time, 'alpha': p.alpha, 'phi': p.phi, 'mass': p.mass,
+                    'leg_length': p.leg_length, 'gravity': p.gravity, 'model': sim.model,
+                    'theta_dot0': self._run_theta_dot0, 'paused': self._paused,
+                    'run_id': self._run_id,
+                    'pending_alpha': pending.alpha if pending else None,
+                    'pending_phi': pending.phi if pending else None}
+
+        def _publish_status(self) -> None:
+            self._pub_status.publish(wire.build_status(self._status_values()))
+
+        def _publish_diagnostics(self) -> None:
+            msg = DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.status = [wire.build_status(self._status_values())]
+            self._pub_diag.publish(msg)
+            if not self._advancing():
+                # Keep late /clock subscribers (use_sim_time) at the frozen time.
+                self._publish_clock(self._sim_time)
+
+        # ------------------------------------------------------------- services
+        def _on_reset(self, request: Any, response: Any) -> Any:
+            """Restart at t = 0 with the current parameters (model, theta_dot0 included)."""
+            v = self._values
+            self._sim.reset(params=ros_params.wheel_params(v), theta_dot0=v['theta_dot0'],
+                            model=v['model'])
+            self._start_run()
+            response.success = True
+            response.message = f'reset: run_id {self._run_id}'
+            return response
+
+        def _on_pause(self, request: Any, response: Any) -> Any:
+            """Pause (data = true) or resume (false) the simulation."""
+            self._paused = bool(request.data)
+            self._last_wall = None  # no jump of sim time on resume
+            self._publish_status()
+            response.success = True
+            response.message = 'paused' if self._paused else 'running'
+            return response
+
+        # ----------------------------------------------------------- parameters
+        def _apply_descriptor(self, parameter: Any, descriptor: Any = None,
+                              check_read_only: bool = True) -> Any:
+            """Run rclpy's descriptor checks; make their reasons name the rule."""
+            result = super()._apply_descriptor(parameter, descriptor, check_read_only)
+            if not result.successful and parameter.name in ros_params.SPECS:
+                spec = ros_params.SPECS[parameter.name]
+                if result.reason.startswith('Wrong parameter type'):
+                    got = parameter.type_.name.lower()
+                    result.reason = ros_params.type_error_reason(
+                        parameter.name, spec.kind, got)
+                else:
+                    rule = ros_params.describe_range(parameter.name, self._values_or_empty())
+                    result.reason = f'{result.reason}; valid: {rule}'
+            return result
+
+        def _values_or_empty(self) -> Dict[str, Any]:
+            return getattr(self, '_values', {})
+
+        def _on_set_parameters(self, parameters: List[Any]) -> Any:
+            """Validate all changes together; apply them only if all are valid."""
+            candidate = dict(self._values)
+            for p in parameters:
+                if p.name in ros_params.SPECS:
+                    candidate[p.name] = p.value
+            try:
+                candidate = ros_params.validate(candidate)
+            except ParameterError as exc:
+                return self._result_type(successful=False, reason=str(exc))
+            old, self._values = self._values, candidate
+            if any(old[k] != candidate[k] for k in ros_params.WHEEL_FIELDS):
+                self._sim.request_params(ros_params.wheel_params(candidate))
+            if (old['publish_rate'] != candidate['publish_rate']
+                    or old['real_time_factor'] != candidate['real_time_factor']):
+                if old['publish_rate'] != candidate['publish_rate']:
+                    # Continue on the new grid after the current sim time.
+                    self._next_k = math.floor(self._sim_time * candidate['publish_rate']) + 1
+                self._last_wall = None
+                self._arm_timer()
+            if candidate['max_steps'] != old['max_steps'] and self._stopped_reason:
+                max_steps = candidate['max_steps']
+                if not max_steps or self._sim.step_index < max_steps:
+                    self._stopped_reason = None
+                    self._last_wall = None
+            self._publish_status()
+            return self._result_type(successful=True)
+
+    return SimulatorNode
+
+
+_NODE_CLASS: Optional[type] = None
+
+
+def node_class() -> type:
+    """Return the SimulatorNode class (created on first use)."""
+    global _NODE_CLASS
+    if _NODE_CLASS is None:
+        _NODE_CLASS = _make_node_class()
+    return _NODE_CLASS
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Entry point of ``rimless_simulator``: spin until SIGINT/SIGTERM, exit 0."""
+    import rclpy
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
+    from rclpy.executors import ExternalShutdownException
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv)
+    node = None
+    status = 0
+    try:
+        node = node_class()()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, InvalidParameterValueException,
+            InvalidParameterTypeException) as exc:
+        sys.stderr.write(f'rimless_simulator: error: {_one_line(exc)}\n')
+        status = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def _one_line(exc: BaseException) -> str:
+    return ' '.join(str(exc).split())
+
+
+if __name__ == '__main__':
+    sys.exit(main())
