@@ -1,0 +1,215 @@
+"""
+The analysis pipeline shared by the analyzer node and the offline bag replay.
+
+Pure (no ROS): the node's callbacks and the bag reader feed decoded messages
+(:mod:`rimless_ros.ros_messages`) into one :class:`AnalysisPipeline`, so both
+produce identical results.  An optional ``sink`` (duck-typed, e.g.
+``rimless_ros.rerun_log.RerunLogger``) receives everything for logging:
+``log_joint_states(t, theta, wheel_rotation, theta_dot, energies)``,
+``log_impact(record, analysis)``, ``log_status(t, status_dict)``,
+``log_event(t, text, level='INFO')`` and ``close()``.
+
+Order independence: the impact analysis depends only on the impact stream
+(one topic, delivered in order).  The energies of a joint-state sample need
+m, l and g of the stance in force at the sample's time; they are looked up
+by time in the history of impacts of the current run (``params_next`` of the
+latest impact at or before t; the ``params`` of the earliest known impact for
+samples before it), falling back to the latest ``/rimless/status``.  So a
+sample gets the same energies whether it arrives before or after the
+neighbouring impacts, as long as one impact (or the status) of its run is
+known.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from rimless_ros.analysis import ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR, StepAnalyzer
+from rimless_ros.params import WheelParams
+
+LogFn = Callable[[str, str], None]
+"""``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""
+
+
+def params_from_status(status: Dict[str, str]) -> Optional[WheelParams]:
+    """Return the WheelParams of a ``/rimless/status`` dict, or None if absent/invalid."""
+    try:
+        return WheelParams(alpha=float(status['alpha']), phi=float(status['phi']),
+                           mass=float(status['mass']),
+                           leg_length=float(status['leg_length']),
+                           gravity=float(status['gravity']))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+class AnalysisPipeline:
+    """
+    Feed joint states, impacts and status into the analysis and an optional sink.
+
+    Parameters
+    ----------
+    sink:
+        Logger with the methods listed in the module docstring, or None.
+    abs_floor, rel_floor:
+        Noise floors of :class:`rimless_ros.analysis.StepAnalyzer`.
+    log:
+        ``log(level, text)`` for the pipeline's own messages (bad records,
+        a failing sink); default: discard.
+
+    """
+
+    def __init__(self, sink: Any = None, abs_floor: float = ABS_FLOOR,
+                 rel_floor: float = REL_FLOOR, log: Optional[LogFn] = None) -> None:
+        """Create an empty pipeline (see the class docstring)."""
+        self.analyzer = StepAnalyzer(abs_floor=abs_floor, rel_floor=rel_floor)
+        self.sink = sink
+        self._log = log or (lambda level, text: None)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every impact, status and segment (the sink is kept)."""
+        self.analyzer.reset()
+        self._run_id: Optional[int] = None
+        self._times: List[float] = []  # impact times of the current run, sorted
+        self._next: List[WheelParams] = []  # params_next at those times
+        self._first: Optional[Tuple[float, WheelParams]] = None  # earliest impact, params
+        self._status_params: Optional[WheelParams] = None
+        self.status: Dict[str, str] = {}
+        self.last_analysis: Optional[ImpactAnalysis] = None
+        self.impacts = 0
+        self.rejected = 0
+
+    # -- sink -------------------------------------------------------------
+
+    def _sink_call(self, method: str, *args: Any) -> None:
+        """Call ``sink.method(*args)``; a failing sink is dropped with one warning."""
+        if self.sink is None:
+            return
+        try:
+            getattr(self.sink, method)(*args)
+        except Exception as exc:  # noqa: B902 - any sink failure must not stop the analysis
+            self._log('WARN', f'sink {type(self.sink).__name__}.{method} failed ({exc!r}); '
+                              'logging disabled, the analysis continues')
+            self.sink = None
+
+    def close(self) -> None:
+        """Close the sink (idempotent)."""
+        sink, self.sink = self.sink, None
+        if sink is not None:
+            try:
+                sink.close()
+            except Exception as exc:  # noqa: B902 - closing must not raise at shutdown
+                self._log('WARN', f'closing the sink failed: {exc!r}')
+
+    # -- parameters in force ----------------------------------------------
+
+    def params_at(self, t: float) -> Optional[WheelParams]:
+        """Return the parameters of the stance in force at sim time ``t`` [s], or None."""
+        if self._times:
+            k = bisect.bisect_right(self._times, t) - 1
+            if k >= 0:
+                return self._next[k]
+            return self._first[1]
+        return self._status_params
+
+    def _new_run(self, run_id: int) -> None:
+        self._run_id = run_id
+        self._times = []
+        self._next = []
+        self._first = None
+
+    # -- inputs -----------------------------------------------------------
+
+    def on_joint_state(self, t: Any, theta: Any, wheel_rotation: Any,
+                       theta_dot: Any) -> Optional[Dict[str, Any]]:
+        """
+        Return the energies (:func:`rimless_ros.analysis.energies`) of joint-state samples.
+
+        Scalars or equal-length arrays (sim time t [s], theta [rad], wheel
+        rotation [rad], theta_dot [rad/s]).  Returns None if no parameters are
+        known yet (no impact, no status).
+        """
+        if np.ndim(t) == 0:
+            params = self.params_at(float(t))
+            if params is None:
+                return None
+            out = energies(params, float(theta), float(theta_dot))
+        else:
+            t_arr = np.asarray(t, dtype=float)
+            th = np.asarray(theta, dtype=float)
+            v = np.asarray(theta_dot, dtype=float)
+            groups: Dict[int, List[int]] = {}
+            keys = {}
+            for i, ti in enumerate(t_arr):
+                p = self.params_at(float(ti))
+                if p is None:
+                    return None
+                keys.setdefault(id(p), p)
+                groups.setdefault(id(p), []).append(i)
+            out = {}
+            for pid, idx in groups.items():
+                part = energies(keys[pid], th[idx], v[idx])
+                for name, val in part.items():
+                    out.setdefault(name, np.full(t_arr.shape, math.nan))[idx] = val
+        self._sink_call('log_joint_states', t, theta, wheel_rotation, theta_dot, out)
+        return out
+
+    def on_impact(self, record: Any) -> Optional[ImpactAnalysis]:
+        """
+        Analyse one impact record (``ros_messages.ImpactRecord``); None if it is invalid.
+
+        An invalid record (parameters out of range) is counted in
+        :attr:`rejected`, reported through ``log`` and the sink, and changes
+        nothing.
+        """
+        try:
+            result = self.analyzer.consume(record)
+            params_next = record.params_next
+        except ValueError as exc:
+            self.rejected += 1
+            text = f'impact record rejected (step {record.impact.step}): {exc}'
+            self._log('WARN', text)
+            self._sink_call('log_event', record.impact.time, text, 'WARN')
+            return None
+        if record.run_id != self._run_id:
+            self._new_run(record.run_id)
+        t = record.impact.time
+        k = bisect.bisect_right(self._times, t)
+        self._times.insert(k, t)
+        self._next.insert(k, params_next)
+        if self._first is None or t < self._first[0]:
+            self._first = (t, record.params)
+        self.impacts += 1
+        self.last_analysis = result
+        self._sink_call('log_impact', record, result)
+        for text in result.events:
+            self._sink_call('log_event', t, text, 'INFO')
+        return result
+
+    def on_status(self, status: Dict[str, str]) -> None:
+        """Take a ``/rimless/status`` dict (``ros_messages.parse_status``)."""
+        self.status = dict(status)
+        params = params_from_status(status)
+        if params is not None:
+            self._status_params = params
+        try:
+            run_id: Optional[int] = int(float(status.get('run_id', '')))
+        except ValueError:
+            run_id = None
+        if run_id is not None and self._run_id is not None and run_id != self._run_id:
+            # A reset/restart announced by the status: forget the old run's
+            # impacts so the new run's samples use the status parameters.
+            self._new_run(run_id)
+        try:
+            t = float(status.get('time', 'nan'))
+        except ValueError:
+            t = math.nan
+        self._sink_call('log_status', t, dict(status))
+
+    def summaries(self) -> List[Dict[str, Any]]:
+        """Return :meth:`rimless_ros.analysis.StepAnalyzer.segment_summaries`."""
+        return self.analyzer.segment_summaries()
