@@ -33,8 +33,10 @@ l = 1 m, theta_dot0 = :func:`rimless_ros.model.default_theta_dot0`:
 
 JSON keys (``--json`` prints one object instead of the table):
 
-- ``machine``: ``python``, ``numpy``, ``scipy``, ``mpmath`` (version or null),
-  ``platform``, ``cpu_count``, ``date`` (ISO, local time);
+- ``machine``: ``commit`` (git, ``+dirty`` if rimless_ros/ has edits, or
+  null), ``python``, ``numpy``, ``scipy``, ``mpmath`` (version or null),
+  ``platform``, ``cpu_count``, ``loadavg_1min`` (at the start: other
+  processes skew the timings), ``date`` (ISO, local time);
 - ``config``: ``alpha``, ``phi``, ``gravity``, ``leg_length`` (SI), ``quick``,
   ``repeats``, ``steps_ours``, ``steps_solve_ivp``, ``accuracy_impacts``,
   ``grid`` ([n_alpha, n_phi]), ``baseline_grid``;
@@ -63,6 +65,7 @@ import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from typing import Callable, Dict, List, Optional, Tuple
@@ -100,6 +103,25 @@ def best_time(fn: Callable[[], object], repeats: int) -> float:
         start = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - start)
+    return best
+
+
+def best_times(fns: Dict[str, Callable[[], object]], repeats: int) -> Dict[str, float]:
+    """
+    Return the best wall time [s] of each function, measured interleaved.
+
+    One warm-up call each, then ``repeats`` rounds calling every function
+    once: a load spike from other processes (2 shared cores) then hits all
+    candidates alike instead of biasing one ratio.
+    """
+    for fn in fns.values():
+        fn()
+    best = {name: math.inf for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -266,9 +288,11 @@ def bench_speed(params: WheelParams, steps_ours: int, steps_ivp: int,
                 if step() is None:
                     raise RuntimeError(f'HybridSimulator stopped early: {sim.reason}')
 
-        t_sim = best_time(run_simulate, repeats)
-        t_loop = best_time(run_step_loop, repeats)
-        t_ivp = best_time(lambda: ivp_walk(params, name, v0, steps_ivp), max(2, repeats // 2))
+        # solve_ivp runs fewer steps per call; the rates are per impact.
+        best = best_times({'simulate': run_simulate, 'step_loop': run_step_loop,
+                           'solve_ivp': lambda: ivp_walk(params, name, v0, steps_ivp)},
+                          repeats)
+        t_sim, t_loop, t_ivp = best['simulate'], best['step_loop'], best['solve_ivp']
         sim_rate = steps_ours / t_sim
         loop_rate = steps_ours / t_loop
         ivp_rate = steps_ivp / t_ivp
@@ -371,15 +395,30 @@ def bench_sweep(omega: float, n: int, n_base: int, repeats: int) -> Dict[str, ob
 # report
 # ---------------------------------------------------------------------------
 
+def code_version() -> Optional[str]:
+    """Return the git commit of the measured code, '+dirty' if rimless_ros/ has edits."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=root, check=True,
+                              capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(['git', 'status', '--porcelain', '--', 'rimless_ros'],
+                               cwd=root, check=True, capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ('+dirty' if dirty.strip() else '')
+
+
 def machine() -> Dict[str, object]:
     """Return the versions and the machine the numbers were measured on."""
     return {
+        'commit': code_version(),
         'python': platform.python_version(),
         'numpy': np.__version__,
         'scipy': scipy.__version__,
         'mpmath': None if mpmath is None else mpmath.__version__,
         'platform': platform.platform(),
         'cpu_count': os.cpu_count(),
+        'loadavg_1min': round(os.getloadavg()[0], 2) if hasattr(os, 'getloadavg') else None,
         'date': datetime.datetime.now().isoformat(timespec='seconds'),
     }
 
@@ -393,9 +432,9 @@ def print_table(report: Dict[str, object]) -> None:
     """Print the report as readable tables."""
     m = report['machine']
     c = report['config']
-    print(f"rimless_ros core benchmark  {m['date']}  python {m['python']}  "
+    print(f"rimless_ros core benchmark  {m['date']}  commit {m['commit']}  python {m['python']}  "
           f"numpy {m['numpy']}  scipy {m['scipy']}  mpmath {m['mpmath']}  "
-          f"{m['cpu_count']} cpu  {m['platform']}")
+          f"{m['cpu_count']} cpu (load {m['loadavg_1min']})  {m['platform']}")
     print(f"alpha = {c['alpha']:.6g} rad, phi = {c['phi']:.6g} rad, g = {c['gravity']} m/s^2, "
           f"l = {c['leg_length']} m; best of {c['repeats']}"
           f"{' (--quick)' if c['quick'] else ''}")
