@@ -11,20 +11,21 @@ produce identical results.  An optional ``sink`` (duck-typed, e.g.
 
 Order independence: the impact analysis depends only on the impact stream
 (one topic, delivered in order).  The energies of a joint-state sample need
-m, l and g of the stance in force at the sample's time; they are looked up
-by time in the history of impacts of the current run (``params_next`` of the
-latest impact at or before t; the ``params`` of the earliest known impact for
-samples before it), falling back to the latest ``/rimless/status``.  So a
-sample gets the same energies whether it arrives before or after the
-neighbouring impacts, as long as one impact (or the status) of its run is
-known.
+m, l and g of the stance in force at the sample's time t; they are looked up
+by time in the impacts of the current run: the ``params`` of the first known
+impact after t (the impact that ends the sample's stance, authoritative),
+else ``params_next`` of the latest impact at or before t, else the latest
+``/rimless/status``.  Only m, l, g enter the energies (not alpha, phi), so
+the result is the same whatever the arrival order, except for a sample of
+the stance right after a change of m, l or g that arrives before the impact
+ending that stance (it then gets ``params_next`` of the previous record).
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
@@ -76,7 +77,7 @@ class AnalysisPipeline:
         self._run_id: Optional[int] = None
         self._times: List[float] = []  # impact times of the current run, sorted
         self._next: List[WheelParams] = []  # params_next at those times
-        self._first: Optional[Tuple[float, WheelParams]] = None  # earliest impact, params
+        self._ended: List[WheelParams] = []  # params (of the stance ended) at those times
         self._status_params: Optional[WheelParams] = None
         self.status: Dict[str, str] = {}
         self.last_analysis: Optional[ImpactAnalysis] = None
@@ -110,17 +111,17 @@ class AnalysisPipeline:
     def params_at(self, t: float) -> Optional[WheelParams]:
         """Return the parameters of the stance in force at sim time ``t`` [s], or None."""
         if self._times:
-            k = bisect.bisect_right(self._times, t) - 1
-            if k >= 0:
-                return self._next[k]
-            return self._first[1]
+            k = bisect.bisect_right(self._times, t)
+            if k < len(self._times):
+                return self._ended[k]  # the impact that ends the stance containing t
+            return self._next[k - 1]
         return self._status_params
 
     def _new_run(self, run_id: int) -> None:
         self._run_id = run_id
         self._times = []
         self._next = []
-        self._first = None
+        self._ended = []
 
     # -- inputs -----------------------------------------------------------
 
@@ -181,8 +182,7 @@ class AnalysisPipeline:
         k = bisect.bisect_right(self._times, t)
         self._times.insert(k, t)
         self._next.insert(k, params_next)
-        if self._first is None or t < self._first[0]:
-            self._first = (t, record.params)
+        self._ended.insert(k, record.params)
         self.impacts += 1
         self.last_analysis = result
         self._sink_call('log_impact', record, result)
