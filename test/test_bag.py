@@ -1,0 +1,459 @@
+"""
+Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.bag).
+
+Bags are generated in temporary directories:
+
+* synthetic: a :func:`rimless_ros.model.simulate` run written with rosbags
+  on the simulator's topics, types and QoS (joint states sampled with
+  ``SimulationResult.sample``, impacts in ``ros_messages`` field order,
+  status), in the order the simulator publishes them;
+* live (marker ``ros``): ``rimless_simulator`` recorded by ``rimless record``.
+
+The replay is compared with the same messages fed in-process to
+``AnalysisPipeline``, and with the paper's closed forms: the impact map
+gives Delta theta_dot^+ = cos(alpha) Delta theta_dot^- (R_bar, eq. 2.13) and
+the kinetic energy before impact obeys K^-_{n+1} = epsilon K^-_n + Delta E
+with epsilon = cos^2(alpha) (eqs. 2.02, 2.06), so the secant estimate of the
+eigenvalue is cos^2(alpha) to round-off.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+from typing import Any, Dict, List, Tuple
+
+import numpy as np
+import pytest
+
+from rimless_ros import bag as rbag
+from rimless_ros import model
+from rimless_ros import ros_messages as wire
+from rimless_ros.params import WheelParams
+
+EPOCH_NS = 1_765_500_000_000_000_000
+"""Log time [ns since the epoch] of sim time 0 in the synthetic bags."""
+
+ALPHA = math.pi / 8.0
+PHI = 0.1
+
+
+def _bin(name: str) -> str:
+    """Return the console script ``name`` of the running venv."""
+    return str(Path(sys.executable).parent / name)
+
+
+# ---------------------------------------------------------------------------
+# synthetic bags
+# ---------------------------------------------------------------------------
+
+def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 4242,
+                 model_name: str = 'nonlinear') -> List[Tuple[float, int, str, Any]]:
+    """
+    Return (sim time [s], order, topic, rosbags message) as the simulator publishes them.
+
+    Per stance: the joint-state samples of the stance, then the impact that
+    ends it, then /clock; /rimless/status at start and at the end.
+    """
+    ts = rbag.default_typestore()
+    T = ts.types
+    Time = T['builtin_interfaces/msg/Time']
+    Header = T['std_msgs/msg/Header']
+    JointState = T[rbag.MSG_JOINT_STATE]
+    Clock = T[rbag.MSG_CLOCK]
+    Status = T[rbag.MSG_DIAGNOSTIC_STATUS]
+    KeyValue = T['diagnostic_msgs/msg/KeyValue']
+
+    def header(t: float) -> Any:
+        sec, nsec = wire.seconds_to_stamp_fields(t)
+        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='')
+
+    def status(t: float, word: str, step: int) -> Any:
+        values = {'status': word, 'reason': word, 'step': step, 'time': t,
+                  'alpha': params.alpha, 'phi': params.phi, 'mass': params.mass,
+                  'leg_length': params.leg_length, 'gravity': params.gravity,
+                  'model': model_name, 'theta_dot0': result.theta_dot0, 'paused': False,
+                  'run_id': run_id, 'pending_alpha': None, 'pending_phi': None}
+        kvs = [KeyValue(key=k, value=wire._text(values.get(k))) for k in wire.STATUS_KEYS]
+        return Status(level=0, name='rimless simulator', message=word,
+                      hardware_id='rimless_ros', values=kvs)
+
+    result = model.simulate(params, model_name, steps)
+    samples = result.sample(rate)
+    out: List[Tuple[float, int, str, Any]] = [
+        (0.0, 0, wire.TOPIC_STATUS, status(0.0, 'walking', 0))]
+    for t, th, v, k in zip(samples['time'], samples['theta'], samples['theta_dot'],
+                           samples['stance']):
+        wheel = float(th) + result.stances[int(k)].wheel_offset
+        msg = JointState(header=header(float(t)), name=list(wire.JOINT_NAMES),
+                         position=np.array([th, wheel], dtype=float),
+                         velocity=np.array([v, v], dtype=float),
+                         effort=np.array([], dtype=float))
+        out.append((float(t), 1, wire.TOPIC_JOINT_STATES, msg))
+        sec, nsec = wire.seconds_to_stamp_fields(float(t))
+        out.append((float(t), 2, wire.TOPIC_CLOCK, Clock(clock=Time(sec=sec, nanosec=nsec))))
+    for impact in result.impacts:
+        record = wire.ImpactRecord(impact=impact, mass=params.mass,
+                                   leg_length=params.leg_length, gravity=params.gravity,
+                                   model=model_name, run_id=run_id)
+        msg = JointState(header=header(impact.time), name=list(wire.IMPACT_FIELDS),
+                         position=np.array(wire.impact_values(record), dtype=float),
+                         velocity=np.array([], dtype=float), effort=np.array([], dtype=float))
+        # Samples at exactly the impact instant belong to the stance that ends.
+        out.append((impact.time, 3, wire.TOPIC_IMPACT, msg))
+    t_end = result.impacts[-1].time if result.impacts else 0.0
+    out.append((max(t_end, float(samples['time'][-1])), 4, wire.TOPIC_STATUS,
+                status(t_end, 'walking', len(result.impacts))))
+    out.sort(key=lambda e: (e[0], e[1]))
+    return out
+
+
+def write_bag(path: Path, messages: List[Tuple[float, int, str, Any]]) -> None:
+    """Write ``messages`` to a rosbag2 MCAP bag with the simulator's offered QoS."""
+    writer = rbag.BagWriter(str(path))
+    ts = writer.typestore
+    for topic in (wire.TOPIC_JOINT_STATES, wire.TOPIC_CLOCK, wire.TOPIC_IMPACT,
+                  wire.TOPIC_STATUS):
+        writer.add_topic(topic, rbag.TOPIC_SPECS[topic].msgtype)
+    for t, _, topic, msg in messages:
+        data = ts.serialize_cdr(msg, rbag.TOPIC_SPECS[topic].msgtype)
+        writer.write(topic, bytes(data), EPOCH_NS + int(round(t * 1e9)))
+    writer.close()
+
+
+def feed_direct(messages: List[Tuple[float, int, str, Any]]) -> Any:
+    """Feed the in-memory messages to AnalysisPipeline, as the live analyzer does."""
+    from rimless_ros.pipeline import AnalysisPipeline
+    pipeline = AnalysisPipeline()
+    analyses = []
+    for _, _, topic, msg in messages:
+        if topic == wire.TOPIC_JOINT_STATES:
+            pipeline.on_joint_state(*wire.parse_joint_state(msg))
+        elif topic == wire.TOPIC_IMPACT:
+            analyses.append(pipeline.on_impact(wire.parse_impact(msg)))
+        elif topic == wire.TOPIC_STATUS:
+            pipeline.on_status(wire.parse_status(msg))
+    return pipeline, analyses
+
+
+@pytest.fixture(scope='module')
+def synthetic(tmp_path_factory: Any) -> Dict[str, Any]:
+    """Write a 60-step walk sampled at 1 kHz (~90 k messages, several 1 MiB chunks)."""
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    messages = sim_messages(params, steps=60, rate=1000.0)
+    path = tmp_path_factory.mktemp('bags') / 'synthetic'
+    write_bag(path, messages)
+    return {'path': path, 'messages': messages, 'params': params}
+
+
+def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    """Run ``rimless ARGS`` of this venv as a subprocess."""
+    return subprocess.run([_bin('rimless'), *args], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+
+
+# ---------------------------------------------------------------------------
+# bag layout: other tools read it
+# ---------------------------------------------------------------------------
+
+def test_synthetic_bag_reads_with_rosbags(synthetic: Dict[str, Any]) -> None:
+    """Every message deserializes with rosbags' Reader; metadata has types and QoS."""
+    from rosbags.interfaces import QosDurability
+    from rosbags.rosbag2 import Reader
+    path = synthetic['path']
+    assert (path / 'metadata.yaml').is_file()
+    assert (path / 'synthetic.mcap').is_file()
+    expected: Dict[str, int] = {}
+    for _, _, topic, _ in synthetic['messages']:
+        expected[topic] = expected.get(topic, 0) + 1
+    ts = rbag.default_typestore()
+    with Reader(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == {t: rbag.TOPIC_SPECS[t].msgtype for t in expected}
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        assert qos[wire.TOPIC_IMPACT][0].durability == QosDurability.TRANSIENT_LOCAL
+        assert qos[wire.TOPIC_IMPACT][0].depth == 1000
+        assert qos[wire.TOPIC_JOINT_STATES][0].durability == QosDurability.VOLATILE
+        counts: Dict[str, int] = {}
+        last = -1
+        for conn, stamp, raw in reader.messages():
+            ts.deserialize_cdr(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            assert stamp > last
+            last = stamp
+    assert counts == expected
+
+
+def test_synthetic_bag_accepted_by_rerun_mcap_loader(synthetic: Dict[str, Any],
+                                                     tmp_path: Path) -> None:
+    """Rerun's own MCAP loader converts the .mcap, and the result verifies."""
+    out = tmp_path / 'converted.rrd'
+    proc = subprocess.run([_bin('rerun'), 'mcap', 'convert',
+                           str(synthetic['path'] / 'synthetic.mcap'), '-o', str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size > 0
+    verify = subprocess.run([_bin('rerun'), 'rrd', 'verify', str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_writer_refuses_existing_path(tmp_path: Path) -> None:
+    """Refuse to overwrite an existing path (BagWriter)."""
+    with pytest.raises(rbag.BagError, match='exists already'):
+        rbag.BagWriter(str(tmp_path))
+
+
+# ---------------------------------------------------------------------------
+# replay == live analysis
+# ---------------------------------------------------------------------------
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal to round-off: floats within 1e-12 (relative), everything else exactly."""
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15) or (
+            math.isnan(a) and math.isnan(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def test_replay_equals_direct_analysis(synthetic: Dict[str, Any]) -> None:
+    """replay_bag gives the analyses of the same messages fed in-process."""
+    pipeline, direct = feed_direct(synthetic['messages'])
+    result = rbag.replay_bag(str(synthetic['path']))
+    assert result.impacts == len(direct) == 60
+    assert [a.step for a in result.analyses] == list(range(1, 61))
+    for got, want in zip(result.analyses, direct):
+        assert _same(got.as_dict(), want.as_dict()), (got, want)
+    assert _same(result.segment_summaries, pipeline.summaries())
+    assert result.segments == 1 and result.step_gaps == 0 and result.runs == 1
+    assert not result.truncated and not result.warnings
+
+
+def test_replay_estimates_match_closed_forms(synthetic: Dict[str, Any]) -> None:
+    """R_bar = cos(alpha) (eq. 2.13) and the K^- secant = cos^2(alpha) (eqs. 2.02, 2.06)."""
+    result = rbag.replay_bag(str(synthetic['path']))
+    final = result.final
+    assert math.isclose(final['r_bar_est'], math.cos(ALPHA), rel_tol=1e-6)
+    assert math.isclose(final['eigenvalue_secant'], math.cos(ALPHA) ** 2, rel_tol=1e-6)
+    assert final['n_eigenvalue_secant'] > 0
+
+
+def test_replay_cli_json_and_rrd(synthetic: Dict[str, Any], tmp_path: Path) -> None:
+    """The CLI writes a verifiable .rrd and a JSON summary with the documented keys."""
+    rrd = tmp_path / 'replay.rrd'
+    proc = run_cli('replay', str(synthetic['path']), '--rrd', str(rrd), '--json')
+    assert proc.returncode == 0, proc.stderr
+    assert 'Traceback' not in proc.stderr
+    summary = json.loads(proc.stdout)
+    for key in ('bag', 'storage', 'truncated', 'rrd', 'messages', 'messages_total',
+                'impacts', 'joint_states', 'statuses', 'segments', 'runs', 'first_step',
+                'last_step', 'step_gaps', 'final', 'segment_summaries', 'topics_in_bag',
+                'warnings'):
+        assert key in summary, key
+    n_js = sum(1 for m in synthetic['messages'] if m[2] == wire.TOPIC_JOINT_STATES)
+    assert summary['messages'][wire.TOPIC_JOINT_STATES] == n_js == summary['joint_states']
+    assert summary['impacts'] == 60 and summary['first_step'] == 1
+    assert summary['last_step'] == 60 and summary['storage'] == 'mcap'
+    verify = subprocess.run([_bin('rerun'), 'rrd', 'verify', str(rrd)],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_replay_bare_mcap_file(synthetic: Dict[str, Any]) -> None:
+    """A bare .mcap (no metadata.yaml) replays to the same analyses."""
+    whole = rbag.replay_bag(str(synthetic['path']))
+    bare = rbag.replay_bag(str(synthetic['path'] / 'synthetic.mcap'))
+    assert _same([a.as_dict() for a in bare.analyses], [a.as_dict() for a in whole.analyses])
+
+
+def test_replay_sqlite3_bag(synthetic: Dict[str, Any], tmp_path: Path) -> None:
+    """A rosbag2 bag in sqlite3 storage (ros2 bag's former default) replays the same."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    dst = tmp_path / 'sqlite_bag'
+    with Reader(synthetic['path']) as reader, Writer(
+            dst, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = {}
+        for c in reader.connections:
+            conns[c.id] = writer.add_connection(
+                c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest,
+                offered_qos_profiles=c.ext.offered_qos_profiles)
+        for c, stamp, raw in reader.messages():
+            writer.write(conns[c.id], stamp, raw)
+    whole = rbag.replay_bag(str(synthetic['path']))
+    sql = rbag.replay_bag(str(dst))
+    assert sql.storage == 'sqlite3'
+    assert _same([a.as_dict() for a in sql.analyses], [a.as_dict() for a in whole.analyses])
+
+
+# ---------------------------------------------------------------------------
+# bad bags: exit 2, one line, no traceback
+# ---------------------------------------------------------------------------
+
+def _assert_refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert 'Traceback' not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith('rimless replay: error: ')
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_replay_missing_bag(tmp_path: Path) -> None:
+    """A missing path is refused."""
+    proc = run_cli('replay', str(tmp_path / 'nope'), '--rrd', str(tmp_path / 'o.rrd'))
+    _assert_refused(proc, 'does not exist')
+    assert not (tmp_path / 'o.rrd').exists()
+
+
+@pytest.mark.parametrize('name', ['random.mcap', 'random.bin', 'random.db3'])
+def test_replay_corrupt_file(tmp_path: Path, name: str) -> None:
+    """Random bytes are refused whatever the suffix."""
+    path = tmp_path / name
+    path.write_bytes(np.random.default_rng(7).bytes(4096))
+    proc = run_cli('replay', str(path), '--rrd', str(tmp_path / 'o.rrd'))
+    _assert_refused(proc, str(path))
+    assert not (tmp_path / 'o.rrd').exists()
+
+
+def test_replay_corrupt_bag_directory(tmp_path: Path, synthetic: Dict[str, Any]) -> None:
+    """A bag directory whose .mcap is random bytes is refused."""
+    bag = tmp_path / 'bad'
+    bag.mkdir()
+    (bag / 'metadata.yaml').write_text((synthetic['path'] / 'metadata.yaml').read_text()
+                                       .replace('synthetic.mcap', 'bad.mcap'))
+    (bag / 'bad.mcap').write_bytes(np.random.default_rng(8).bytes(4096))
+    _assert_refused(run_cli('replay', str(bag), '--rrd', str(tmp_path / 'o.rrd')), 'bad')
+
+
+def test_replay_without_needed_topics(tmp_path: Path) -> None:
+    """A bag with only /chatter (std_msgs/String) is refused, naming what it holds."""
+    path = tmp_path / 'chatter'
+    writer = rbag.BagWriter(str(path))
+    String = writer.typestore.types['std_msgs/msg/String']
+    writer.add_topic('/chatter', 'std_msgs/msg/String')
+    for k in range(5):
+        writer.write('/chatter', bytes(writer.typestore.serialize_cdr(
+            String(data=f'hello {k}'), 'std_msgs/msg/String')), EPOCH_NS + k)
+    writer.close()
+    proc = run_cli('replay', str(path), '--rrd', str(tmp_path / 'o.rrd'))
+    _assert_refused(proc, wire.TOPIC_IMPACT, '/chatter (std_msgs/msg/String)')
+    assert not (tmp_path / 'o.rrd').exists()
+
+
+def _truncated_copy(src: Path, dst: Path, fraction: float) -> Path:
+    data = (src / f'{src.name}.mcap').read_bytes()
+    dst.mkdir()
+    (dst / 'metadata.yaml').write_text((src / 'metadata.yaml').read_text().replace(
+        f'{src.name}.mcap', f'{dst.name}.mcap'))
+    (dst / f'{dst.name}.mcap').write_bytes(data[:int(len(data) * fraction)])
+    return dst
+
+
+def test_replay_truncated_bag_analyzes_prefix(tmp_path: Path,
+                                              synthetic: Dict[str, Any]) -> None:
+    """A bag cut in half: the complete chunks are analyzed, with a warning."""
+    bag = _truncated_copy(synthetic['path'], tmp_path / 'half', 0.5)
+    rrd = tmp_path / 'half.rrd'
+    proc = run_cli('replay', str(bag), '--rrd', str(rrd), '--json', '--quiet')
+    assert proc.returncode == 0, proc.stderr
+    assert 'Traceback' not in proc.stderr
+    assert 'warning' in proc.stderr and 'truncated' in proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary['truncated'] is True
+    assert 0 < summary['impacts'] < 60
+    assert summary['first_step'] == 1 and summary['step_gaps'] == 0
+    assert summary['last_step'] == summary['impacts']
+    # The prefix gives the same analyses as the full bag up to where it stops.
+    direct = [a.as_dict() for a in feed_direct(synthetic['messages'])[1]]
+    prefix = rbag.replay_bag(str(bag))
+    assert _same([a.as_dict() for a in prefix.analyses], direct[:prefix.impacts])
+
+
+def test_replay_truncated_without_complete_chunk(tmp_path: Path,
+                                                 synthetic: Dict[str, Any]) -> None:
+    """A bag cut inside its first chunk has nothing readable: refused."""
+    bag = _truncated_copy(synthetic['path'], tmp_path / 'stub', 0.05)
+    _assert_refused(run_cli('replay', str(bag), '--rrd', str(tmp_path / 'o.rrd')),
+                    'truncated')
+
+
+def test_replay_rrd_suffix_checked(tmp_path: Path, synthetic: Dict[str, Any]) -> None:
+    """--rrd must name a .rrd file."""
+    _assert_refused(run_cli('replay', str(synthetic['path']), '--rrd',
+                            str(tmp_path / 'out.txt')), '--rrd')
+
+
+def test_record_refuses_existing_bag(tmp_path: Path) -> None:
+    """Record never overwrites: one line, exit 2, before any ROS node starts."""
+    proc = run_cli('record', '--out', str(tmp_path), '--duration', '1')
+    assert proc.returncode == 2, proc.stderr
+    assert 'Traceback' not in proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f'rimless record: error: {str(tmp_path)!r} exists already; not overwriting '
+        '(choose another --out)']
+
+
+# ---------------------------------------------------------------------------
+# live: simulator -> rimless record -> bag
+# ---------------------------------------------------------------------------
+
+def _check_recorded(bag: Path, steps: int) -> List[int]:
+    from rosbags.rosbag2 import Reader
+    ts = rbag.default_typestore()
+    impact_steps = []
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == wire.TOPIC_IMPACT:
+                impact_steps.append(wire.parse_impact(msg).impact.step)
+    return impact_steps
+
+
+@pytest.mark.ros
+def test_record_live_simulator(tmp_path: Path) -> None:
+    """Record 20 impacts of a running simulator; the bag is complete and readable."""
+    from ros_helpers import NodeProcess, start_node
+    bag = tmp_path / 'live'
+    with start_node('rimless_simulator', {'real_time_factor': 10.0, 'alpha': ALPHA,
+                                          'phi': PHI}) as sim:
+        with NodeProcess([_bin('rimless'), 'record', '--out', str(bag), '--steps', '20'],
+                         ) as rec:
+            code = rec.wait(timeout=60.0)
+            assert code == 0, rec.output()
+        assert sim.poll() is None, sim.output()
+    assert 'Traceback' not in rec.stderr
+    assert (bag / 'metadata.yaml').is_file()
+    steps = _check_recorded(bag, 20)
+    assert steps == list(range(1, 21))
+    proc = subprocess.run([_bin('rerun'), 'mcap', 'convert', str(bag / 'live.mcap'),
+                           '-o', str(tmp_path / 'live.rrd')],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    result = rbag.replay_bag(str(bag))
+    assert [a.step for a in result.analyses] == list(range(1, 21))
+
+
+@pytest.mark.ros
+def test_record_sigterm_finalizes(tmp_path: Path) -> None:
+    """SIGTERM stops the recorder with exit 0 and a finalized, readable bag."""
+    from ros_helpers import NodeProcess, start_node, wait_until
+    bag = tmp_path / 'cut'
+    with start_node('rimless_simulator', {'real_time_factor': 10.0}):
+        with NodeProcess([_bin('rimless'), 'record', '--out', str(bag)]) as rec:
+            wait_until(lambda: '/rimless/impact' in rec.stderr, 30.0,
+                       'recorder progress showing impacts')
+            code = rec.stop(signal.SIGTERM)
+        assert code == 0, rec.output()
+    assert 'Traceback' not in rec.stderr
+    steps = _check_recorded(bag, 0)
+    assert steps and steps == list(range(1, len(steps) + 1))
