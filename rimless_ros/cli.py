@@ -23,6 +23,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import sys
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
@@ -246,6 +247,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = args.out
     if not (out.endswith('.csv') or out.endswith('.npz')):
         raise UsageError(f'--out must end in .csv or .npz, got {out!r}')
+    out_dir = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise UsageError(f'cannot write {out!r}: directory {out_dir!r} does not exist or is '
+                         'not writable')
     omega = math.sqrt(args.gravity / args.leg_length)
     alpha = np.linspace(args.alpha_min, args.alpha_max, args.alpha_n)
     phi = np.linspace(args.phi_min, args.phi_max, args.phi_n)

@@ -167,19 +167,30 @@ def solve_stance(params: WheelParams, model: str, t0: float, theta0: float,
     direction = 1 if theta_dot0 > 0.0 else -1 if theta_dot0 < 0.0 else (
         1 if theta0 > 0.0 else -1 if theta0 < 0.0 else 0)
     h = flow.margin(model, omega, theta0, theta_dot0)
-    if direction == 0 or (h == 0.0 and flow.heads_to_top(theta0, direction)):
+    # At rest in double support: no speed, and gravity presses the wheel
+    # onto the other foot (theta0 at a boundary, on the outer side of upright).
+    resting = theta_dot0 == 0.0 and ((theta0 <= lo and theta0 < 0.0)
+                                     or (theta0 >= hi and theta0 > 0.0))
+    ahead = hi if direction > 0 else lo
+    # Moving away from upright, or with a positive margin, the wheel reaches
+    # the boundary ahead; moving toward upright with h <= 0 it does so only
+    # if that boundary lies before the turning point (theta_dot^2 > 0 there:
+    # it decreases monotonically on the way up).
+    reaches_ahead = direction != 0 and (
+        h > 0.0 or not flow.heads_to_top(theta0, direction)
+        or (ahead * theta0 > 0.0
+            and flow.speed_squared_at(model, omega, theta0, theta_dot0, ahead) > 0.0))
+    if direction == 0 or resting or (h == 0.0 and not reaches_ahead):
         return Stance(end='rest', duration=math.inf, theta_end=0.0 if direction else theta0,
                       theta_dot_end=0.0, **base)
-    passes = h > 0.0 or not flow.heads_to_top(theta0, direction)
-    if passes:
-        # Continues in its direction of motion.
-        final_dir = direction
-    else:
-        # Turns back before upright.
-        final_dir = -direction
+    final_dir = direction if reaches_ahead else -direction
     target = hi if final_dir > 0 else lo
-    v2 = flow.speed_squared_at(model, omega, theta0, theta_dot0, target)
-    v_end = final_dir * math.sqrt(max(v2, 0.0))
+    if target == theta0:
+        # Back at the start posture: the same speed, exactly (energy).
+        v_end = final_dir * abs(theta_dot0)
+    else:
+        v2 = flow.speed_squared_at(model, omega, theta0, theta_dot0, target)
+        v_end = final_dir * math.sqrt(max(v2, 0.0))
     end = FORWARD if final_dir > 0 else BACKWARD
     theta_end = target
     if flow.leg_force_per_mass(model, g, l_, target, v_end) < 0.0:
@@ -383,9 +394,12 @@ class HybridSimulator:
         elif st.end == 'rest':
             self.status = AT_REST
             self.rest_time = st.t0 if st.theta_dot0 == 0.0 else math.inf
-            self.reason = ('at rest: balanced upright on the stance leg'
-                           if st.theta_dot0 == 0.0 else
-                           'at rest: zero energy margin, approaches upright asymptotically')
+            if st.theta_dot0 != 0.0:
+                self.reason = 'at rest: zero energy margin, approaches upright asymptotically'
+            elif st.theta0 == 0.0:
+                self.reason = 'at rest: balanced upright on the stance leg'
+            else:
+                self.reason = 'at rest in double support (no initial speed)'
 
     def step(self) -> Optional[Impact]:
         """

@@ -30,7 +30,7 @@ import math
 from typing import Tuple
 
 import numpy as np
-from scipy.special import ellipkm1, elliprf
+from scipy.special import elliprf
 
 LINEAR = 'linear'
 NONLINEAR = 'nonlinear'
@@ -93,25 +93,28 @@ def _g_integral(u: np.ndarray | float, h: float) -> np.ndarray | float:
     return s * elliprf(h * c * c, h + s * s, h)
 
 
-def _h_integral(big_u: np.ndarray | float, h: float) -> np.ndarray | float:
+def _h_integral(big_u: np.ndarray | float, h: float,
+                q: np.ndarray | float | None = None) -> np.ndarray | float:
     """
-    H(U) = int_{u_t}^{U} dx / sqrt(sin^2 x + h) for h < 0, u_t <= U <= pi/2.
+    Return H(U) = int_{u_t}^{U} dx / sqrt(sin^2 x + h) for h < 0, u_t <= U <= pi/2.
 
-    u_t = asin(sqrt(-h)) is the turning point.  With m = 1 + h,
-    H(U) = K(m) - F(beta|m), sin(beta) = cos(U)/sqrt(m), and
-    F(beta|m) = sin(beta) R_F(cos^2 beta, 1 - m sin^2 beta, 1) where
-    cos^2 beta = (sin^2 U + h)/(1 + h) and 1 - m sin^2 beta = sin^2 U.
+    u_t = asin(sqrt(-h)) is the turning point.  With the Jacobi identity
+    K(m) - F(beta|m) = F(gamma|m) (m = 1 + h) and the homogeneity of R_F,
+    H(U) = sqrt(q) R_F(-h cos^2 U, -h (1 + h), (1 + h) sin^2 U),
+    q = sin^2 U + h = theta_dot^2 / (4 omega^2).  Every argument is a product
+    of non-negative factors, so H stays accurate down to tiny excursions
+    (pass ``q`` from the known velocity to avoid the cancellation in
+    sin^2 U + h).
     """
-    m = 1.0 + h
-    s = np.sin(big_u)
-    c = np.cos(big_u)
-    cos2_beta = np.maximum((s * s + h) / m, 0.0)
-    f = (c / math.sqrt(m)) * elliprf(cos2_beta, s * s, 1.0)
-    return ellipkm1(-h) - f
+    s2 = np.sin(big_u) ** 2
+    c2 = np.cos(big_u) ** 2
+    if q is None:
+        q = np.maximum(s2 + h, 0.0)
+    return np.sqrt(q) * elliprf(-h * c2, -h * (1.0 + h), (1.0 + h) * s2)
 
 
-def _h_integral_scalar(big_u: float, h: float) -> float:
-    return float(_h_integral(big_u, h))
+def _h_integral_scalar(big_u: float, h: float, q: float | None = None) -> float:
+    return float(_h_integral(big_u, h, q))
 
 
 def _g_integral_scalar(u: float, h: float) -> float:
@@ -190,8 +193,9 @@ def _nonlinear_path_time(omega: float, theta0: float, v0: float,
     # h < 0: theta keeps its sign, with one turning point closest to upright.
     if theta * theta0 <= 0.0:
         return math.inf
-    h0 = _h_integral_scalar(abs(u0), h)
-    h1 = _h_integral_scalar(abs(u), h)
+    w2 = 4.0 * omega * omega
+    h0 = _h_integral_scalar(abs(u0), h, v0 * v0 / w2)
+    h1 = _h_integral_scalar(abs(u), h, v * v / w2)
     toward0 = heads_to_top(theta0, 1 if v0 > 0.0 else -1) if v0 != 0.0 else False
     toward1 = heads_to_top(theta, 1 if v > 0.0 else -1) if v != 0.0 else False
     if toward0:
@@ -260,7 +264,7 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
     abs_u0 = abs(u0)
     u_turn = math.asin(math.sqrt(-h)) if h < 0.0 else 0.0
     toward = heads_to_top(theta0, direction)
-    h0 = _h_integral_scalar(abs_u0, h) if h < 0.0 else 0.0
+    h0 = _h_integral_scalar(abs_u0, h, v0 * v0 / (4.0 * omega * omega)) if h < 0.0 else 0.0
     # tau = H(|u|) along the path: decreasing before the turn, increasing after.
     tau = np.abs(h0 - omega * t) if toward else h0 + omega * t
     after_turn = (omega * t > h0) if toward else np.ones_like(t, dtype=bool)

@@ -138,9 +138,13 @@ def f_alpha_phi(alpha: ArrayLike, phi: ArrayLike) -> ArrayLike:
     """
     alpha = np.asarray(alpha, dtype=float)
     phi = np.asarray(phi, dtype=float)
+    # 1 - cos(alpha) = 2 sin^2(alpha/2) and 1 + cos(alpha) = 2 cos^2(alpha/2):
+    # no cancellation for small alpha.
+    s2 = np.sin(alpha / 2.0) ** 2
+    c2 = np.cos(alpha / 2.0) ** 2
     with np.errstate(invalid='ignore'):
         return (2.0 * np.sin(alpha) * np.sqrt(2.0 * alpha * phi)
-                / (alpha * (1.0 - np.cos(alpha)) + 2.0 * phi * (1.0 + np.cos(alpha))))
+                / (2.0 * alpha * s2 + 4.0 * phi * c2))
 
 
 def step_period_linear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) -> ArrayLike:
@@ -298,7 +302,7 @@ def q_matrix(params: WheelParams) -> Optional[np.ndarray]:
     x_minus = np.array([params.theta_minus, v_minus])
     p = np.array([[1.0, 0.0]])
     ax = (a @ x_minus).reshape(2, 1)
-    return (np.eye(2) - ax @ p / float(p @ ax)) @ expm(a * t_star)
+    return (np.eye(2) - ax @ p / (p @ ax).item()) @ expm(a * t_star)
 
 
 def q_bar_from_period(params: WheelParams) -> Optional[float]:
@@ -412,14 +416,18 @@ def sweep(alpha: np.ndarray, phi: np.ndarray, omega: float) -> Dict[str, np.ndar
     alpha), ``F``, ``t_star`` (linear T*, the paper's Figs. 6-7: NaN for
     phi <= phi_min), ``t_nonlinear`` (NaN where theta_dot^+_eq does not pass
     upright), ``walks_linear``, ``walks_nonlinear`` (bool: the forming
-    condition, lift-off included).
+    condition, lift-off included).  Cells with alpha/2 + |phi| >= pi/2 (impact
+    posture below the hub's foot level) are NaN / False.
     """
     a = np.asarray(alpha, dtype=float)[:, None]
     p = np.asarray(phi, dtype=float)[None, :]
-    walks_lin = walks_raw(a, p, omega, LINEAR)
-    walks_nl = walks_raw(a, p, omega, NONLINEAR)
-    t_star = step_period_linear_raw(a, p, omega)
-    t_nl = step_period_nonlinear_raw(a, p, omega)
+    # Cells whose impact posture is not above the ground (alpha/2 + phi >=
+    # pi/2, see params.phi_limit) are masked: NaN periods, no gait.
+    valid = np.abs(p) < np.pi / 2.0 - a / 2.0
+    walks_lin = walks_raw(a, p, omega, LINEAR) & valid
+    walks_nl = walks_raw(a, p, omega, NONLINEAR) & valid
+    t_star = np.where(valid, step_period_linear_raw(a, p, omega), np.nan)
+    t_nl = np.where(valid, step_period_nonlinear_raw(a, p, omega), np.nan)
     return {
         'alpha': np.asarray(alpha, dtype=float),
         'phi': np.asarray(phi, dtype=float),

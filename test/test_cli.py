@@ -1,0 +1,147 @@
+"""The documented `rimless` interface: JSON keys and values, exit status 2 on bad input."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rimless_ros import model, theory
+from rimless_ros.params import WheelParams
+
+BIN = os.path.join(os.path.dirname(sys.executable), 'rimless')
+
+
+def rimless(*args, check=True):
+    """Run the installed console script (as a user would) and return the process."""
+    cmd = [BIN] if os.path.exists(BIN) else [sys.executable, '-m', 'rimless_ros.cli']
+    proc = subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=120)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_theory_json_has_the_documented_keys_and_values():
+    alpha, phi = math.pi / 6, 0.1
+    out = json.loads(rimless('theory', '--alpha', alpha, '--phi', phi, '--json').stdout)
+    assert set(out) == {'params', 'linear', 'nonlinear'}
+    assert out['params'] == {'alpha': alpha, 'phi': phi, 'mass': 1.0, 'leg_length': 1.0,
+                             'gravity': 9.81}
+    p = WheelParams(alpha, phi)
+    lin, nl = out['linear'], out['nonlinear']
+    assert lin['walks'] and nl['walks']
+    assert lin['step_period'] == pytest.approx(
+        math.atanh(float(theory.f_alpha_phi(alpha, phi))) / p.omega, rel=1e-15)
+    assert lin['q_bar'] == pytest.approx(math.cos(alpha), rel=1e-15)
+    assert nl['eigenvalue'] == pytest.approx(math.cos(alpha) ** 2, rel=1e-15)
+    assert nl['delta_e'] == pytest.approx(2 * 9.81 * math.sin(alpha / 2) * math.sin(phi))
+    assert lin['phi_min'] == pytest.approx(alpha / 2 * math.tan(alpha / 2) ** 2)
+    assert nl['phi_max'] == pytest.approx(theory.phi_max(alpha))
+    assert lin['effective_range_ok'] is True
+
+
+def test_theory_no_gait_gives_nulls():
+    alpha = math.pi / 3
+    phi = 0.5 * theory.phi_min(alpha, 'linear')
+    out = json.loads(rimless('theory', '--alpha', alpha, '--phi', phi, '--json').stdout)
+    for key in ('k_eq', 'theta_dot_minus_eq', 'theta_dot_plus_eq', 'q_bar', 'eigenvalue',
+                'step_period'):
+        assert out['linear'][key] is None and out['nonlinear'][key] is None
+    assert out['linear']['walks'] is False
+    assert out['linear']['F'] < 1  # finite, but not a period
+
+
+def test_theory_table_is_readable():
+    text = rimless('theory', '--alpha', 0.5, '--phi', 0.1).stdout
+    assert 'linear' in text and 'nonlinear' in text and 'rad/s' in text
+
+
+@pytest.mark.parametrize('m', ['nonlinear', 'linear'])
+def test_simulate_json(m):
+    alpha, phi = math.pi / 5, 0.1
+    out = json.loads(rimless('simulate', '--alpha', alpha, '--phi', phi, '--steps', 40,
+                             '--model', m, '--json').stdout)
+    assert set(out) >= {'params', 'status', 'impacts'}
+    assert out['status'] == 'walking'
+    assert len(out['impacts']) == 40
+    first = out['impacts'][0]
+    assert set(first) >= {'step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+                          'theta_dot_plus', 'period', 'direction'}
+    p = WheelParams(alpha, phi)
+    assert out['params']['theta_dot0'] == pytest.approx(model.default_theta_dot0(p, m))
+    ref = model.simulate(p, m, 40)
+    assert [i['theta_dot_minus'] for i in out['impacts']] == list(
+        ref.column('theta_dot_minus'))
+    assert out['impacts'][-1]['theta_dot_minus'] == pytest.approx(
+        theory.theta_dot_minus_eq(p, m), rel=1e-3)
+
+
+def test_simulate_statuses_and_directions():
+    # Too slow to pass mid-stance: a backward impact, then rest.
+    out = json.loads(rimless('simulate', '--alpha', 1.0, '--phi', 0.05, '--steps', 5,
+                             '--theta-dot0', 0.1, '--json').stdout)
+    assert out['status'] == 'at_rest'
+    assert out['impacts'][0]['direction'] == 'backward'
+    assert out['rest_time'] > out['impacts'][0]['time']
+    # Too fast: the leg force would become negative.
+    out = json.loads(rimless('simulate', '--alpha', 0.5, '--phi', 0.1, '--steps', 5,
+                             '--theta-dot0', 3.0, '--json').stdout)
+    assert out['status'] == 'flight'
+    assert set(out['flight']) == {'time', 'theta', 'theta_dot'}
+
+
+def test_sweep_csv_and_npz(tmp_path):
+    csv = tmp_path / 'maps.csv'
+    rimless('sweep', '--out', csv, '--alpha-n', 7, '--phi-n', 9, '--quiet')
+    data = np.genfromtxt(csv, delimiter=',', names=True)
+    assert len(data) == 63
+    for row in data:
+        a, ph = float(row['alpha']), float(row['phi'])
+        valid = ph < math.pi / 2 - a / 2
+        expected = float(theory.step_period_linear_raw(a, ph, math.sqrt(9.81)))
+        if valid and ph > theory.phi_min(a, 'linear'):
+            assert row['t_star'] == pytest.approx(expected, rel=1e-15)
+        else:
+            assert math.isnan(row['t_star'])
+        if valid:
+            assert bool(row['walks_nonlinear']) == theory.walks(WheelParams(a, ph), 'nonlinear')
+    npz = tmp_path / 'maps.npz'
+    summary = json.loads(rimless('sweep', '--out', npz, '--alpha-n', 50, '--phi-n', 60,
+                                 '--json').stdout)
+    maps = np.load(npz)
+    assert maps['t_nonlinear'].shape == (50, 60)
+    assert summary['cells_walking_nonlinear'] == int(maps['walks_nonlinear'].sum())
+    assert json.loads((tmp_path / 'maps.json').read_text())['alpha_n'] == 50
+
+
+@pytest.mark.parametrize('args,needle', [
+    (['theory', '--alpha', '2', '--phi', '0.1'], 'alpha must be in (0, pi/2)'),
+    (['theory', '--alpha', 'nan', '--phi', '0.1'], 'expected a finite number'),
+    (['theory', '--alpha', '0.5', '--phi', 'inf'], 'expected a finite number'),
+    (['theory', '--alpha', '1.0', '--phi', '1.2'], 'phi must satisfy |phi| < pi/2 - alpha/2'),
+    (['theory', '--alpha', '0.5', '--phi', '0.1', '--mass', '-1'], 'mass must be in (0, inf)'),
+    (['theory', '--phi', '0.1'], 'the following arguments are required: --alpha'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '-3'], 'integer >= 0'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--model', 'x'],
+     'invalid choice'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--theta-dot0', '-1'],
+     'theta_dot0 must be a finite number in [0, inf)'),
+    (['sweep', '--out', 'maps.txt'], '--out must end in .csv or .npz'),
+    (['sweep', '--out', '/nonexistent-dir/m.csv', '--alpha-n', '3', '--phi-n', '3'],
+     'cannot write'),
+    (['sweep', '--out', 'm.csv', '--alpha-min', '1', '--alpha-max', '0.5'], 'must be <'),
+    (['bogus'], 'invalid choice'),
+])
+def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
+    proc = subprocess.run(([BIN] if os.path.exists(BIN) else
+                           [sys.executable, '-m', 'rimless_ros.cli']) + args,
+                          capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stdout == ''
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0]
+    assert 'Traceback' not in proc.stderr

@@ -1,0 +1,328 @@
+"""The exact hybrid model against the paper's closed forms and a 40-digit reference."""
+
+import math
+
+import numpy as np
+import pytest
+from rimless_ros import model, stance, theory
+from rimless_ros.params import ParameterError, WheelParams
+
+ALPHAS = [math.pi / 3, math.pi / 4, math.pi / 5, math.pi / 6, math.pi / 8]
+PHIS = np.linspace(0.02, 0.2, 10)
+MODELS = ('nonlinear', 'linear')
+
+
+def _grid():
+    for m in MODELS:
+        for alpha in ALPHAS:
+            for phi in PHIS:
+                p = WheelParams(alpha, float(phi))
+                if theory.walks(p, m):
+                    yield pytest.param(p, m, id=f'{m}-a{alpha:.3f}-phi{phi:.3f}')
+
+
+def _energy(p, m, theta, theta_dot):
+    if m == 'linear':
+        return theory.linearized_energy(p, theta, theta_dot)
+    return theory.nonlinear_energy(p, theta, theta_dot)
+
+
+# ---------------------------------------------------------------------------
+# simulation against theory on the grid
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('p,m', list(_grid()))
+def test_converges_to_the_closed_form_gait(p, m):
+    """theta_dot^-/+ and the period converge to theory (T* or the elliptic period)."""
+    # The error shrinks by cos^2(alpha) per step: 400 steps reach round-off
+    # for every alpha of the grid (cos^2(pi/3)^400 ... cos^2(pi/8)^400 < 1e-27).
+    result = model.simulate(p, m, 400, keep_stances=False)
+    assert result.status == model.WALKING
+    last = result.impacts[-1]
+    assert last.theta_dot_minus == pytest.approx(theory.theta_dot_minus_eq(p, m), rel=1e-12)
+    assert last.theta_dot_plus == pytest.approx(theory.theta_dot_plus_eq(p, m), rel=1e-12)
+    # 1e-10 rather than round-off: T* grows without bound near phi_min, which
+    # amplifies the last bits of theta_dot^+.
+    assert last.period == pytest.approx(theory.step_period(p, m), rel=1e-10)
+    assert last.theta_minus == p.theta_minus and last.theta_plus == p.theta_plus
+
+
+@pytest.mark.parametrize('p,m', list(_grid()))
+def test_error_ratios_are_cos_alpha(p, m):
+    """Delta theta_dot^+/Delta theta_dot^- -> R_bar, stance gain -> Q_bar, Delta K ratio -> eps."""
+    result = model.simulate(p, m, 400, keep_stances=False)
+    v_minus = result.column('theta_dot_minus')
+    v_plus = result.column('theta_dot_plus')
+    d_minus = v_minus - theory.theta_dot_minus_eq(p, m)
+    d_plus = v_plus - theory.theta_dot_plus_eq(p, m)
+    cos_a = math.cos(p.alpha)
+    k_minus = 0.5 * p.mass * p.leg_length ** 2 * v_minus ** 2
+    dk = k_minus - theory.k_eq(p, m)
+    checked = 0
+    for n in range(len(d_minus) - 1):
+        rel = abs(d_plus[n]) / theory.theta_dot_plus_eq(p, m)
+        if not 1e-7 < rel < 1e-4:
+            continue
+        checked += 1
+        # Collision: theta_dot^+ = cos(alpha) theta_dot^- exactly (eq. 2.13).
+        assert d_plus[n] / d_minus[n] == pytest.approx(cos_a, rel=1e-6)
+        # Stance: first-order gain Q_bar (eq. 2.145), error O(Delta).
+        assert d_minus[n + 1] / d_plus[n] == pytest.approx(cos_a, abs=20 * rel)
+        # Kinetic energy recurrence is exactly linear (eq. 2.06).
+        assert dk[n + 1] / dk[n] == pytest.approx(cos_a ** 2, rel=1e-5)
+    assert checked >= 3
+
+
+# ---------------------------------------------------------------------------
+# exactness of a stance
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('m', MODELS)
+def test_energy_is_constant_in_stance_and_jumps_at_impacts(m):
+    p = WheelParams(math.pi / 6, 0.1)
+    result = model.simulate(p, m, 30)
+    jumps = []
+    for st in result.stances[:-1]:
+        t = np.linspace(st.t0, st.t_end, 257)
+        theta, theta_dot = st.sample(t)
+        e = _energy(p, m, theta, theta_dot)
+        np.testing.assert_allclose(e, e[0], rtol=2e-15 * 8, atol=0)
+        jumps.append(e[-1])
+    for st, e_before in zip(result.stances[1:], jumps):
+        e_after = float(_energy(p, m, st.theta0, st.theta_dot0))
+        # An impact loses sin^2(alpha) K^- and re-labels the potential (eq. 2.01).
+        assert e_after != pytest.approx(e_before, rel=1e-6)
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_samples_are_consistent_with_impacts(m):
+    p = WheelParams(math.pi / 5, 0.08)
+    result = model.simulate(p, m, 10)
+    for st, impact in zip(result.stances, result.impacts):
+        theta, theta_dot = st.sample(np.array([st.t0, st.t_end]))
+        assert theta[0] == pytest.approx(st.theta0, abs=1e-15)
+        assert theta[1] == pytest.approx(impact.theta_minus, abs=1e-13)
+        assert theta_dot[1] == pytest.approx(impact.theta_dot_minus, rel=1e-12)
+        assert impact.time == pytest.approx(st.t0 + impact.period, rel=1e-15)
+        assert impact.theta_dot_plus == math.cos(p.alpha) * impact.theta_dot_minus
+
+
+def _mp_reference(m, omega, theta0, v0, t):
+    import mpmath as mp
+    mp.mp.dps = 40
+    w2 = mp.mpf(omega) ** 2
+    f = (lambda _t, y: [y[1], w2 * mp.sin(y[0])]) if m == 'nonlinear' else (
+        lambda _t, y: [y[1], w2 * y[0]])
+    sol = mp.odefun(f, 0, [mp.mpf(theta0), mp.mpf(v0)], tol=mp.mpf(10) ** -30)
+    y = sol(mp.mpf(t))
+    return float(y[0]), float(y[1])
+
+
+@pytest.mark.parametrize('m', MODELS)
+@pytest.mark.parametrize('alpha,phi,v0', [(math.pi / 6, 0.1, 2.2), (math.pi / 4, 0.15, 1.7),
+                                          (math.pi / 8, 0.03, 0.9)])
+def test_impact_time_and_state_against_40_digit_ode(m, alpha, phi, v0):
+    """Impact time and state to 1e-12 relative (40-digit Taylor ODE solution)."""
+    p = WheelParams(alpha, phi)
+    st = model.solve_stance(p, m, 0.0, p.theta_plus, v0)
+    assert st.end == model.FORWARD
+    # The reference state at our impact time must be at theta^- ...
+    theta, v = _mp_reference(m, p.omega, p.theta_plus, v0, st.duration)
+    assert theta == pytest.approx(p.theta_minus, rel=1e-12)
+    assert v == pytest.approx(st.theta_dot_end, rel=1e-12)
+    # ... i.e. the reference impact time (one Newton step) equals ours.
+    dt = (theta - p.theta_minus) / v
+    assert abs(dt) / st.duration < 1e-12
+    mid_theta, mid_v = st.sample(np.array([0.37 * st.duration]))
+    ref = _mp_reference(m, p.omega, p.theta_plus, v0, 0.37 * st.duration)
+    assert mid_theta[0] == pytest.approx(ref[0], rel=1e-12, abs=1e-15)
+    assert mid_v[0] == pytest.approx(ref[1], rel=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# the other outcomes: roll-back, rest, lift-off, no gait
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('m', MODELS)
+def test_roll_back_is_a_mirror_impact_then_rest(m):
+    p = WheelParams(math.pi / 3, 0.05)
+    # Just below the rate that passes upright from theta^+ < 0.
+    v_pass = math.sqrt(-stance.margin(m, p.omega, p.theta_plus, 0.0)) * (
+        2 * p.omega if m == 'nonlinear' else 1.0)
+    result = model.simulate(p, m, 10, theta_dot0=0.9 * v_pass)
+    first = result.impacts[0]
+    assert first.direction == model.BACKWARD
+    assert first.theta_minus == p.theta_plus
+    assert first.theta_plus == p.theta_minus
+    assert first.theta_dot_minus == pytest.approx(-0.9 * v_pass, rel=1e-12)
+    assert first.theta_dot_plus == math.cos(p.alpha) * first.theta_dot_minus
+    assert result.status == model.AT_REST
+    assert len(result.impacts) == 1
+    assert first.time < result.rest_time < math.inf
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_rest_time_sums_the_zeno_rocking(m):
+    """rest_time equals the explicit sum of the bounces (each cos(alpha) slower)."""
+    p = WheelParams(math.pi / 4, 0.05)
+    result = model.simulate(p, m, 10, theta_dot0=0.1)
+    assert result.status == model.AT_REST
+    last = result.impacts[-1]
+    total, v, posture = last.time, abs(last.theta_dot_plus), last.theta_plus
+    for _ in range(20000):
+        direction = 1.0 if posture < 0 else -1.0
+        total += stance.path_time(m, p.omega, posture, direction * v, posture,
+                                  -direction * v)
+        v *= math.cos(p.alpha)
+        posture = p.theta_minus if posture == p.theta_plus else p.theta_plus
+        if v < 1e-300:
+            break
+    assert result.rest_time == pytest.approx(total, rel=1e-9)
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_no_gait_below_phi_min_comes_to_rest(m):
+    alpha = math.pi / 4
+    phi = 0.8 * theory.phi_min(alpha, m)
+    p = WheelParams(alpha, phi)
+    assert not theory.walks(p, m)
+    result = model.simulate(p, m, 1000)  # default start: 1.5x the passing rate
+    assert result.status == model.AT_REST
+    # It walks a few steps, losing energy each time, until it is trapped.
+    assert result.impacts[0].direction == model.FORWARD
+    assert model.trapped(p, m, result.impacts[-1].theta_dot_plus)
+    assert not any(model.trapped(p, m, i.theta_dot_plus) for i in result.impacts[:-1])
+
+
+def test_nonlinear_threshold_separates_walking_from_rest():
+    alpha = math.pi / 4
+    phi_min = theory.phi_min(alpha, 'nonlinear')
+    above = model.simulate(WheelParams(alpha, phi_min * 1.02), 'nonlinear', 600)
+    below = model.simulate(WheelParams(alpha, phi_min * 0.98), 'nonlinear', 600)
+    assert above.status == model.WALKING
+    assert below.status == model.AT_REST
+    # The linear threshold lies elsewhere: just above the nonlinear one, the
+    # linear model may differ; each model is judged by its own theory.
+    assert theory.walks(WheelParams(alpha, phi_min * 1.02), 'nonlinear')
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_lift_off_stops_where_leg_force_vanishes(m):
+    p = WheelParams(math.pi / 6, 0.1)
+    v_max_plus = math.sqrt(p.omega ** 2 * math.cos(p.theta_plus))
+    result = model.simulate(p, m, 10, theta_dot0=0.97 * v_max_plus)
+    assert result.status == model.FLIGHT
+    f = result.flight
+    assert p.theta_plus < f['theta'] < p.theta_minus
+    force = stance.leg_force_per_mass(m, p.gravity, p.leg_length, f['theta'], f['theta_dot'])
+    assert abs(force) < 1e-12 * p.gravity
+    # The reported time is where the exact flow reaches that state.
+    st = result.stances[-1]
+    theta, theta_dot = st.sample(np.array([f['time']]))
+    assert theta[0] == pytest.approx(f['theta'], rel=1e-12)
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_immediate_lift_off(m):
+    p = WheelParams(math.pi / 6, 0.1)
+    result = model.simulate(p, m, 10, theta_dot0=1.01 * p.omega)
+    assert result.status == model.FLIGHT
+    assert result.flight['time'] == 0.0
+    assert result.impacts == []
+
+
+def test_above_phi_max_the_steady_gait_flies():
+    alpha = math.pi / 6
+    p = WheelParams(alpha, theory.phi_max(alpha) * 1.05)
+    assert not theory.walks(p, 'nonlinear')
+    v_plus = math.cos(alpha) * float(
+        theory.theta_dot_minus_eq_raw(alpha, p.phi, p.omega, 'nonlinear'))
+    result = model.simulate(p, 'nonlinear', 50, theta_dot0=v_plus)
+    assert result.status == model.FLIGHT
+
+
+def test_balanced_upright_is_at_rest():
+    p = WheelParams(0.4, 0.2)  # theta^+ = 0: the new leg lands vertical
+    result = model.simulate(p, 'nonlinear', 5, theta_dot0=0.0)
+    assert result.status == model.AT_REST
+
+
+# ---------------------------------------------------------------------------
+# runtime parameter changes
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('m', MODELS)
+def test_parameter_change_takes_effect_at_next_impact(m):
+    p1 = WheelParams(math.pi / 6, 0.1)
+    p2 = WheelParams(math.pi / 5, 0.12)
+    sim = model.HybridSimulator(p1, m)
+    for _ in range(5):
+        sim.step()
+    sim.request_params(p2)
+    assert sim.params == p1  # the stance in progress keeps its parameters
+    change = sim.step()
+    assert (change.alpha, change.phi) == (p1.alpha, p1.phi)
+    assert (change.alpha_next, change.phi_next) == (p2.alpha, p2.phi)
+    assert change.theta_minus == p1.theta_minus
+    assert change.theta_plus == p2.theta_plus
+    assert change.theta_dot_plus == math.cos(p1.alpha) * change.theta_dot_minus
+    for _ in range(300):
+        last = sim.step()
+    assert last.alpha == p2.alpha
+    assert last.theta_dot_minus == pytest.approx(theory.theta_dot_minus_eq(p2, m), rel=1e-12)
+
+
+def test_feet_advance_along_the_slope():
+    p = WheelParams(math.pi / 6, 0.1, leg_length=0.8)
+    result = model.simulate(p, 'nonlinear', 5)
+    step = 2 * p.leg_length * math.sin(p.alpha / 2)
+    for a, b in zip(result.stances, result.stances[1:]):
+        assert b.foot_x - a.foot_x == pytest.approx(step * math.cos(p.phi), rel=1e-14)
+        assert b.foot_z - a.foot_z == pytest.approx(-step * math.sin(p.phi), rel=1e-14)
+        # Wheel rotation is continuous across the impact.
+        assert a.theta_end + a.wheel_offset == pytest.approx(b.theta0 + b.wheel_offset,
+                                                             rel=1e-15)
+
+
+def test_reset_restarts_from_the_stance_start():
+    p = WheelParams(math.pi / 6, 0.1)
+    sim = model.HybridSimulator(p, 'linear', 2.0)
+    sim.step()
+    sim.reset(theta_dot0=1.9)
+    assert sim.step_index == 0 and sim.stance.t0 == 0.0
+    assert sim.stance.theta0 == p.theta_plus and sim.stance.theta_dot0 == 1.9
+
+
+# ---------------------------------------------------------------------------
+# validation
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('kwargs,needle', [
+    ({'alpha': float('nan'), 'phi': 0.1}, 'alpha must be finite'),
+    ({'alpha': 0.0, 'phi': 0.1}, 'alpha must be in (0, pi/2)'),
+    ({'alpha': 1.6, 'phi': 0.1}, 'alpha must be in (0, pi/2)'),
+    ({'alpha': 0.5, 'phi': float('inf')}, 'phi must be finite'),
+    ({'alpha': 1.0, 'phi': 1.1}, 'phi must satisfy |phi| < pi/2 - alpha/2'),
+    ({'alpha': 0.5, 'phi': 0.1, 'mass': 0.0}, 'mass must be in (0, inf) kg'),
+    ({'alpha': 0.5, 'phi': 0.1, 'leg_length': -1.0}, 'leg_length must be in (0, inf) m'),
+    ({'alpha': 0.5, 'phi': 0.1, 'gravity': float('-inf')}, 'gravity must be finite'),
+    ({'alpha': '0.5', 'phi': 0.1}, 'alpha must be a real number'),
+    ({'alpha': True, 'phi': 0.1}, 'alpha must be a real number'),
+])
+def test_invalid_parameters_name_the_parameter_and_range(kwargs, needle):
+    with pytest.raises(ParameterError) as err:
+        WheelParams(**kwargs)
+    assert needle in str(err.value)
+
+
+@pytest.mark.parametrize('bad', [-0.1, float('nan'), float('inf'), 'fast'])
+def test_invalid_theta_dot0(bad):
+    with pytest.raises(ParameterError, match=r'theta_dot0 must be a finite number in \[0, inf\)'):
+        model.simulate(WheelParams(0.5, 0.1), 'nonlinear', 3, theta_dot0=bad)
+
+
+def test_invalid_model_and_steps():
+    with pytest.raises(ParameterError, match='model must be one of nonlinear | linear'):
+        model.simulate(WheelParams(0.5, 0.1), 'chaotic', 3)
+    with pytest.raises(ParameterError, match='steps must be an integer'):
+        model.simulate(WheelParams(0.5, 0.1), 'linear', -1)
