@@ -88,7 +88,8 @@ def make_sink(mode: str, path: str, url: str, warn: Any) -> Any:
     Return a ``rimless_ros.rerun_log.RerunLogger`` for ``mode``, or None.
 
     None for 'off', and (with a warning) if the module is not importable or
-    the logger cannot be created: the analysis runs without it.
+    the logger cannot be started: the analysis runs without it.  An invalid
+    path or URL raises :class:`StartupError`.
     """
     if mode == 'off':
         return None
@@ -99,10 +100,10 @@ def make_sink(mode: str, path: str, url: str, warn: Any) -> Any:
              f'({exc}); running without Rerun logging')
         return None
     try:
-        if mode == 'file':
-            return RerunLogger(mode='file', path=path)
-        return RerunLogger(mode='grpc', url=url)
-    except Exception as exc:  # noqa: B902 - any logger failure: run without it
+        return RerunLogger(mode=mode, target=path if mode == 'file' else url)
+    except ValueError as exc:  # bad rerun_path / rerun_url: a start-up error
+        raise StartupError(_one_line(exc)) from None
+    except Exception as exc:  # noqa: B902 - e.g. no viewer listening: run without it
         warn(f'could not start Rerun logging (rerun={mode}): {exc}; running without it')
         return None
 
