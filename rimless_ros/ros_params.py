@@ -15,7 +15,8 @@ When a change takes effect (``ParamSpec.takes_effect``):
   ``HybridSimulator.request_params``; the stance in progress keeps its
   parameters (an impact map uses the alpha of the stance that ends, eq. 2.10);
 * ``next reset``: model, theta_dot0 (they define a run's initial condition);
-* ``immediately``: publish_rate, real_time_factor, max_steps, frame_id.
+* ``immediately``: publish_rate, real_time_factor, burst_limit, max_steps, frame_id;
+* ``start-up``: start_paused (read once; later changes are accepted and ignored).
 """
 
 from __future__ import annotations
@@ -66,10 +67,11 @@ class ParamSpec:
                  'string': ParameterType.PARAMETER_STRING,
                  'bool': ParameterType.PARAMETER_BOOL}
         unit = f' [{self.unit}]' if self.unit else ''
+        text = f'{self.description}{unit}'
+        if self.takes_effect not in ('immediately', 'start-up'):
+            text += f'; takes effect at the {self.takes_effect}'
         d = ParameterDescriptor(
-            name=self.name, type=types[self.kind],
-            description=f'{self.description}{unit}; takes effect at the {self.takes_effect}'
-            if self.takes_effect != 'immediately' else f'{self.description}{unit}',
+            name=self.name, type=types[self.kind], description=text,
             additional_constraints=self.constraints, read_only=False, dynamic_typing=False)
         if self.float_range is not None:
             d.floating_point_range = [FloatingPointRange(
@@ -118,6 +120,9 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('max_steps', 'integer', 0, 'impacts',
               'stop advancing after this many impacts of a run (0 = unlimited)',
               '>= 0', 'immediately', int_range=(0, 2 ** 62)),
+    ParamSpec('start_paused', 'bool', False, '',
+              'start paused (resume with ~/pause false), e.g. to let subscribers of the '
+              'volatile /joint_states connect before a fast run', 'true | false', 'start-up'),
     ParamSpec('frame_id', 'string', '', '', 'header.frame_id of /joint_states',
               'any string', 'immediately'),
 )
@@ -185,6 +190,8 @@ def validate(values: Mapping[str, Any]) -> Dict[str, Any]:
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
             raise ParameterError(f'{name} must be an integer in [{low}, {high}], '
                                  f'got {value!r}')
+    if not isinstance(out['start_paused'], bool):
+        raise ParameterError(f'start_paused must be true or false, got {out["start_paused"]!r}')
     if not isinstance(out['frame_id'], str):
         raise ParameterError(f'frame_id must be a string, got {out["frame_id"]!r}')
     return out

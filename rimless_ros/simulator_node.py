@@ -99,7 +99,7 @@ def _make_node_class() -> type:
                                                    qos['diagnostics'])
             self.create_service(Trigger, '~/reset', self._on_reset)
             self.create_service(SetBool, '~/pause', self._on_pause)
-            self._paused = False
+            self._paused = bool(self._values['start_paused'])
             self._status_dirty = False
             self._stopped_reason: Optional[str] = None
             self._clock_msg = ClockMsg
@@ -353,6 +353,12 @@ def main(args: Optional[List[str]] = None) -> int:
             InvalidParameterTypeException) as exc:
         sys.stderr.write(f'rimless_simulator: error: {_one_line(exc)}\n')
         status = 2
+    except Exception:
+        # A signal shuts the context down asynchronously; a callback running
+        # at that moment fails to publish ("context is invalid").  That is the
+        # requested shutdown, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -1,0 +1,268 @@
+"""
+The ``rimless_simulator`` node as a real process over real DDS.
+
+Compared with the core (``model.simulate``) the node must be exact: it runs
+the same HybridSimulator, so impact values agree to round-off.
+"""
+
+import math
+import signal
+
+import pytest
+from rimless_ros import ros_messages as wire
+from rimless_ros import theory
+from rimless_ros.model import default_theta_dot0, simulate
+from rimless_ros.params import WheelParams
+from ros_helpers import (get_parameters, set_parameters, start_node, TestNode)
+
+pytestmark = pytest.mark.ros
+
+ALPHA0 = math.pi / 6.0
+PHI0 = 0.1
+TIMEOUT = 20.0
+ROUND_OFF = 1e-12
+
+
+def _qos():
+    from rimless_ros.simulator_node import qos_profiles
+    return qos_profiles()
+
+
+class Listener:
+    """Subscribe to the simulator's topics and keep what arrives."""
+
+    def __init__(self, t: TestNode) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        qos = _qos()
+        self.t = t
+        self.impacts = []
+        self.joint_states = []
+        self.clock = []
+        self.status = []
+        n = t.node
+        self.subs = [
+            n.create_subscription(JointState, wire.TOPIC_IMPACT,
+                                  lambda m: self.impacts.append(wire.parse_impact(m)),
+                                  qos['impact']),
+            n.create_subscription(JointState, wire.TOPIC_JOINT_STATES,
+                                  lambda m: self.joint_states.append(wire.parse_joint_state(m)),
+                                  qos['joint_states']),
+            n.create_subscription(Clock, wire.TOPIC_CLOCK,
+                                  lambda m: self.clock.append(wire.stamp_to_seconds(m.clock)),
+                                  qos['clock']),
+            n.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
+                                  lambda m: self.status.append(wire.parse_status(m)),
+                                  qos['status']),
+        ]
+
+    def wait_connected(self) -> None:
+        for sub in self.subs:
+            self.t.wait_for_publishers(sub)
+
+    def resume(self) -> None:
+        """Unpause a simulator started with start_paused (after wait_connected)."""
+        from std_srvs.srv import SetBool
+        client = self.t.node.create_client(SetBool, '/simulator/pause')
+        assert self.t.call(client, SetBool.Request(data=False)).success
+
+    def wait_impacts(self, n: int, what: str = '') -> None:
+        self.t.spin_until(lambda: len(self.impacts) >= n, TIMEOUT, what or f'{n} impacts')
+
+
+def _sim(params=None, **kw):
+    p = {'real_time_factor': 0.0}
+    p.update(params or {})
+    return start_node('rimless_simulator', p, **kw)
+
+
+def _contiguous(impacts) -> bool:
+    steps = [r.impact.step for r in impacts]
+    return steps == list(range(steps[0], steps[0] + len(steps)))
+
+
+def test_streams_agree_with_core_simulation():
+    """Joint states, clock and impacts flow; impacts equal model.simulate to round-off."""
+    steps = 40
+    alpha, phi = 0.45, 0.08
+    with _sim({'alpha': alpha, 'phi': phi, 'max_steps': steps, 'start_paused': True}) as proc, \
+            TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        t.spin_until(lambda: lis.status, TIMEOUT, 'latched /rimless/status')
+        assert lis.status[-1]['paused'] == 'True'
+        lis.resume()
+        lis.wait_impacts(steps)
+        t.spin_until(lambda: lis.status and lis.status[-1]['reason'].startswith('stopped'),
+                     TIMEOUT, 'status after max_steps')
+        t_last = lis.impacts[-1].impact.time
+        t.spin_until(lambda: lis.clock and abs(lis.clock[-1] - t_last) < 1e-9, TIMEOUT,
+                     '/clock at the last impact (frozen after max_steps)')
+        assert proc.poll() is None, proc.output()
+    params = WheelParams(alpha=alpha, phi=phi)
+    ref = simulate(params, 'nonlinear', steps)
+    got = lis.impacts
+    # transient_local + depth 1000: every impact of the run, in order, none lost.
+    assert [r.impact.step for r in got] == list(range(1, steps + 1))
+    assert len({r.run_id for r in got}) == 1
+    for rec, want in zip(got, ref.impacts):
+        for field in ('time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+                      'theta_dot_plus', 'period', 'alpha', 'phi', 'alpha_next', 'phi_next'):
+            assert getattr(rec.impact, field) == pytest.approx(
+                getattr(want, field), rel=ROUND_OFF, abs=ROUND_OFF), field
+        assert rec.impact.direction == want.direction
+    # Joint states: stamped with sim time on the 100 Hz grid, values of the exact stance.
+    assert lis.joint_states, 'no /joint_states received'
+    for stamp, theta, wheel, theta_dot in lis.joint_states[::7]:
+        k = round(stamp * 100.0)
+        assert stamp == pytest.approx(k / 100.0, abs=1e-9)
+        st = next(s for s in ref.stances if s.t0 <= stamp <= s.t_end)
+        th, v = st.sample(stamp)
+        assert theta == pytest.approx(float(th), abs=1e-9)
+        assert theta_dot == pytest.approx(float(v), abs=1e-9)
+        assert wheel == pytest.approx(float(th) + st.wheel_offset, abs=1e-9)
+    # /clock advances monotonically to the last impact.
+    assert lis.clock and lis.clock[-1] > 0.0
+    assert all(b >= a for a, b in zip(lis.clock, lis.clock[1:]))
+    assert lis.clock[-1] == pytest.approx(ref.impacts[-1].time, abs=1e-9)
+    assert len(lis.clock) > 10
+
+
+def test_atomic_change_takes_effect_at_next_impact():
+    """Alpha and phi set atomically mid-run: the next impact starts the new stance."""
+    new_alpha, new_phi = 0.4, 0.12
+    assert theory.walks(WheelParams(alpha=new_alpha, phi=new_phi), 'nonlinear')
+    with _sim({'burst_limit': 2}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        lis.wait_impacts(3)
+        [result] = set_parameters(t, 'simulator', {'alpha': new_alpha, 'phi': new_phi},
+                                  atomically=True)
+        assert result.successful, result.reason
+        t.spin_until(lambda: any(r.impact.alpha == new_alpha for r in lis.impacts[-3:]),
+                     TIMEOUT, 'impacts with the new alpha')
+        values = get_parameters(t, 'simulator', ['alpha', 'phi'])
+        assert proc.poll() is None, proc.output()
+    assert values == {'alpha': new_alpha, 'phi': new_phi}
+    got = lis.impacts
+    assert _contiguous(got)
+    k = next(i for i, r in enumerate(got) if r.impact.alpha_next == new_alpha)
+    switch = got[k].impact
+    # The switching impact uses the old alpha (its stance), starts the new stance.
+    assert (switch.alpha, switch.phi) == (ALPHA0, PHI0)
+    assert (switch.alpha_next, switch.phi_next) == (new_alpha, new_phi)
+    assert switch.theta_dot_plus == pytest.approx(math.cos(ALPHA0) * switch.theta_dot_minus,
+                                                  rel=ROUND_OFF)
+    assert switch.theta_plus == pytest.approx(new_phi - new_alpha / 2.0, abs=ROUND_OFF)
+    for r in got[:k]:
+        assert (r.impact.alpha, r.impact.alpha_next) == (ALPHA0, ALPHA0)
+    for r in got[k + 1:]:
+        assert (r.impact.alpha, r.impact.phi) == (new_alpha, new_phi)
+        assert r.impact.theta_minus == pytest.approx(new_alpha / 2.0 + new_phi, abs=ROUND_OFF)
+
+
+BAD_CHANGES = [
+    {'alpha': math.nan}, {'alpha': math.inf}, {'alpha': -math.inf}, {'alpha': 0.0},
+    {'alpha': 2.0}, {'alpha': -0.1}, {'alpha': 'abc'}, {'alpha': 1},
+    {'phi': 1.4}, {'phi': math.nan}, {'phi': -1.4},
+    {'mass': 0.0}, {'mass': -1.0}, {'mass': math.inf}, {'leg_length': math.nan},
+    {'gravity': -9.81}, {'model': 'quadratic'}, {'model': 1.0}, {'theta_dot0': -1.0},
+    {'theta_dot0': math.inf}, {'publish_rate': 0.0}, {'publish_rate': 20000.0},
+    {'real_time_factor': -1.0}, {'real_time_factor': math.nan}, {'max_steps': -1},
+    {'burst_limit': 0},
+]
+
+
+def test_bad_values_are_rejected_and_nothing_changes():
+    """Every bad value (alone or in combination) fails with a reason naming it."""
+    names = ['alpha', 'phi', 'mass', 'leg_length', 'gravity', 'model', 'theta_dot0',
+             'publish_rate', 'real_time_factor', 'max_steps', 'burst_limit']
+    with _sim({'burst_limit': 2}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        lis.wait_impacts(1)
+        before = get_parameters(t, 'simulator', names)
+        for change in BAD_CHANGES:
+            for atomically in (False, True):
+                results = set_parameters(t, 'simulator', change, atomically=atomically)
+                assert results and not any(r.successful for r in results), change
+                reason = ' '.join(r.reason for r in results)
+                assert any(name in reason for name in change), (change, reason)
+        # Each valid alone, not together (|phi| < pi/2 - alpha/2 = 0.97 rad).  Only
+        # atomically: set_parameters applies its list one by one, so alpha alone
+        # would (rightly) be accepted there.
+        [result] = set_parameters(t, 'simulator', {'alpha': 1.2, 'phi': 1.0}, atomically=True)
+        assert not result.successful and 'phi' in result.reason, result.reason
+        after = get_parameters(t, 'simulator', names)
+        n = len(lis.impacts)
+        lis.wait_impacts(n + 5, '5 more impacts after the rejected changes')
+        assert proc.poll() is None, proc.output()
+    assert after == before
+    assert _contiguous(lis.impacts)
+    for r in lis.impacts:
+        assert (r.impact.alpha, r.impact.phi, r.impact.alpha_next) == (ALPHA0, PHI0, ALPHA0)
+        assert r.mass == 1.0
+
+
+def test_reset_and_pause():
+    """Pause stops impacts and clock; resume continues; reset restarts at t = 0."""
+    from std_srvs.srv import SetBool, Trigger
+    with _sim({'burst_limit': 2}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        lis.wait_impacts(3)
+        pause = t.node.create_client(SetBool, '/simulator/pause')
+        reset = t.node.create_client(Trigger, '/simulator/reset')
+        assert t.call(pause, SetBool.Request(data=True)).success
+        t.spin_until(lambda: lis.status and lis.status[-1]['paused'] == 'True', TIMEOUT,
+                     'paused status')
+        t_pause = float(lis.status[-1]['time'])
+        n_clock, n_impacts = len(lis.clock), len(lis.impacts)
+        t.spin_for(1.0)  # collect what arrives while paused
+        assert all(c <= t_pause + 1e-9 for c in lis.clock[n_clock:])
+        assert all(r.impact.time <= t_pause + 1e-9 for r in lis.impacts[n_impacts:])
+        assert t.call(pause, SetBool.Request(data=False)).success
+        t.spin_until(lambda: lis.impacts[-1].impact.time > t_pause, TIMEOUT,
+                     'an impact after resuming')
+        old_run = lis.impacts[-1].run_id
+        old_len = len(lis.impacts)
+        response = t.call(reset, Trigger.Request())
+        assert response.success
+        t.spin_until(lambda: any(r.run_id != old_run for r in lis.impacts[old_len:]),
+                     TIMEOUT, 'impacts of the new run')
+        assert proc.poll() is None, proc.output()
+    new = [r for r in lis.impacts[old_len:] if r.run_id != old_run]
+    assert new[0].impact.step == 1
+    assert str(new[0].run_id) in response.message
+    params = WheelParams(alpha=ALPHA0, phi=PHI0)
+    ref = simulate(params, 'nonlinear', 1, theta_dot0=default_theta_dot0(params, 'nonlinear'))
+    assert new[0].impact.time == pytest.approx(ref.impacts[0].time, rel=ROUND_OFF)
+    assert 0.0 in lis.clock  # time went back to 0
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_exits_cleanly(sig):
+    """SIGINT/SIGTERM: exit 0, no traceback, no Fast DDS shared memory left behind."""
+    with _sim() as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        lis.wait_impacts(1)
+        proc.record_shm()
+        code = proc.stop(sig)
+    assert code == 0, proc.output()
+    assert 'Traceback' not in proc.stderr, proc.output()
+    assert not proc.leftover_shm()
+
+
+@pytest.mark.parametrize('args', [{'alpha': 2.0}, {'alpha': 'abc'}, {'phi': 1.4},
+                                  {'publish_rate': -5.0}, {'model': 'cubic'}])
+def test_bad_startup_parameter_is_one_line_error(args):
+    """A bad -p value at start-up: exit status 2, one line naming it, no traceback."""
+    with _sim(args) as proc:
+        code = proc.wait(TIMEOUT)
+    assert code == 2, proc.output()
+    err = proc.stderr
+    assert 'Traceback' not in err
+    lines = [line for line in err.splitlines() if 'error' in line]
+    assert len(lines) == 1 and next(iter(args)) in lines[0], err
