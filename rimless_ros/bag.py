@@ -979,7 +979,17 @@ def run_record(args: argparse.Namespace) -> int:
                          f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})\n')
             stream.flush()
         while True:
-            executor.spin_once(timeout_sec=0.1)
+            if not rclpy.ok():
+                break
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: B902 - see below
+                # A SIGTERM/SIGINT shuts the context down, and spin_once may then
+                # fail with an RCLError (e.g. creating its timeout timer) instead
+                # of ExternalShutdownException; that is an interruption too.
+                if rclpy.ok():
+                    raise
+                break
             now = time.monotonic()
             bag.flush_chunk()
             if recorder.done:

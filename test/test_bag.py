@@ -23,6 +23,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -450,7 +451,7 @@ def test_record_sigterm_finalizes(tmp_path: Path) -> None:
     bag = tmp_path / 'cut'
     with start_node('rimless_simulator', {'real_time_factor': 10.0}):
         with NodeProcess([_bin('rimless'), 'record', '--out', str(bag)]) as rec:
-            wait_until(lambda: '/rimless/impact' in rec.stderr, 30.0,
+            wait_until(lambda: re.search(r'/rimless/impact [1-9]', rec.stderr), 30.0,
                        'recorder progress showing impacts')
             code = rec.stop(signal.SIGTERM)
         assert code == 0, rec.output()
