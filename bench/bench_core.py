@@ -23,8 +23,9 @@ l = 1 m, theta_dot0 = :func:`rimless_ros.model.default_theta_dot0`:
    stance time as the energy integral t = int dtheta / theta_dot(theta)
    (tanh-sinh quadrature), theta_dot^- from energy conservation (eq. 3.05),
    the impact map in the same precision.  Without mpmath the reference falls
-   back to float64 (scipy.integrate.quad of the same integral, epsrel 1e-14),
-   whose own floor is ~1e-15.  Target: ours <= 1e-12 relative error.
+   back to float64 (scipy.integrate.quad of the same integral, epsrel 2e-14),
+   whose own floor is ~1e-15 and whose theta_dot^- uses the same float64
+   energy formula as ours (so only the times are an independent check).  Target: ours <= 1e-12 relative error.
 3. a 500 x 500 (alpha, phi) sweep of the steady step period: linear T*
    (``theory.step_period_linear_raw``, eqs. 6.01-6.02), nonlinear
    (``theory.step_period_nonlinear_raw``) and the whole ``theory.sweep``;
@@ -248,7 +249,7 @@ def _reference_float64(params: WheelParams, model_name: str, theta_dot0: float,
             def speed2(theta: float, v: float = v_plus) -> float:
                 return v * v + omega2 * (theta - theta_plus) * (theta + theta_plus)
         value, _ = quad(lambda theta: 1.0 / math.sqrt(speed2(theta)), theta_plus, theta_minus,
-                        points=points, epsabs=0.0, epsrel=1e-14, limit=200)
+                        points=points, epsabs=0.0, epsrel=2e-14, limit=200)
         t += value
         theta_dot_minus = math.sqrt(speed2(theta_minus))
         times.append(t)
