@@ -5,7 +5,8 @@ Benchmark the exact core (rimless_ros.model / theory) against solve_ivp.
 Run ``.venv/bin/python bench/bench_core.py [--quick] [--json]``.  A script,
 not a test: it always exits 0 and prints ``MISSED`` next to a missed target.
 Every ratio compares two measurements made in the same run (best of N after a
-warm-up, ``time.perf_counter``).
+warm-up, ``time.perf_counter``; the speed candidates are timed interleaved,
+see :func:`best_times`).
 
 Three parts, all at the same (alpha, phi) = (pi/6, 0.1) rad, g = 9.81 m/s^2,
 l = 1 m, theta_dot0 = :func:`rimless_ros.model.default_theta_dot0`:
@@ -25,7 +26,8 @@ l = 1 m, theta_dot0 = :func:`rimless_ros.model.default_theta_dot0`:
    the impact map in the same precision.  Without mpmath the reference falls
    back to float64 (scipy.integrate.quad of the same integral, epsrel 2e-14),
    whose own floor is ~1e-15 and whose theta_dot^- uses the same float64
-   energy formula as ours (so only the times are an independent check).  Target: ours <= 1e-12 relative error.
+   energy formula as ours (so only the times are an independent check).
+   Target: ours <= 1e-12 relative error.
 3. a 500 x 500 (alpha, phi) sweep of the steady step period: linear T*
    (``theory.step_period_linear_raw``, eqs. 6.01-6.02), nonlinear
    (``theory.step_period_nonlinear_raw``) and the whole ``theory.sweep``;
