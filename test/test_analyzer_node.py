@@ -1,0 +1,270 @@
+"""
+ROS tests of the ``rimless_analyzer`` node, fed synthetic messages from the exact simulator.
+
+The test process publishes /clock, /rimless/status, /rimless/impact and
+/joint_states built with ros_messages.build_* from a model.simulate run and
+checks /rimless/analysis/* against the closed forms.  Tolerance NOISE = 1e-5
+(ratios of errors above the 1e-9 relative noise floor; see test_analysis.py).
+All waits are on conditions (matching, message counts) with timeouts >= 10 s.
+"""
+
+import json
+import math
+import os
+import signal
+import tempfile
+
+import pytest
+
+from rimless_ros import model, ros_messages as rm, theory
+from rimless_ros.params import WheelParams
+
+import ros_helpers  # noqa: I100 - test/ helper module (on sys.path via rootdir conftest)
+pytestmark = pytest.mark.ros
+
+NOISE = 1e-5
+TIMEOUT = 20.0
+ALPHA = math.pi / 6
+PHI = 0.1
+MODEL = 'linear'
+RUN_ID = 424242
+
+
+@pytest.fixture(scope='module')
+def run():
+    """Return (params, impacts, stances) of a linear run that converges to the gait."""
+    p = WheelParams(ALPHA, PHI)
+    assert theory.walks(p, MODEL)
+    sim = model.simulate(p, MODEL, 60)
+    assert len(sim.impacts) == 60
+    return p, sim.impacts, sim.stances
+
+
+class Harness:
+    """A test node publishing the simulator's topics and collecting the analyzer's."""
+
+    def __init__(self):
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+        self.tn = ros_helpers.TestNode('analyzer_test')
+        node = self.tn.node
+        latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.impact_pub = node.create_publisher(JointState, rm.TOPIC_IMPACT, latched)
+        self.status_pub = node.create_publisher(DiagnosticStatus, rm.TOPIC_STATUS, status_qos)
+        self.joint_pub = node.create_publisher(JointState, rm.TOPIC_JOINT_STATES, 10)
+        self.clock_pub = node.create_publisher(Clock, rm.TOPIC_CLOCK, 10)
+        self.Clock = Clock
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.values = {}
+        for name in ('r_bar', 'q_bar', 'eigenvalue', 'step_period', 'step_error_minus',
+                     'step_error_plus', 'energy_linearized', 'energy_kinetic'):
+            self.values[name] = self.tn.collect(Float64, rm.ANALYSIS_PREFIX + name, reliable)
+        self.summaries = self.tn.collect(DiagnosticStatus, rm.ANALYSIS_PREFIX + 'summary',
+                                         reliable)
+
+    def close(self):
+        self.tn.close()
+
+    def clear(self):
+        for v in self.values.values():
+            v.clear()
+        self.summaries.clear()
+
+    def wait_for_analyzer(self, node_name):
+        """Wait until ``node_name`` subscribes our topics and publishes its summary to us."""
+        node = self.tn.node
+
+        def matched():
+            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(rm.TOPIC_IMPACT)}
+            pubs = {i.node_name for t in ('summary', 'r_bar', 'energy_kinetic')
+                    for i in node.get_publishers_info_by_topic(rm.ANALYSIS_PREFIX + t)}
+            return node_name in subs and node_name in pubs
+        self.tn.spin_until(matched, TIMEOUT, f'{node_name} to match our topics')
+
+    def publish_status(self, p):
+        self.status_pub.publish(rm.build_status({
+            'status': 'walking', 'reason': 'walking', 'step': 0, 'time': 0.0,
+            'alpha': p.alpha, 'phi': p.phi, 'mass': p.mass, 'leg_length': p.leg_length,
+            'gravity': p.gravity, 'model': MODEL, 'theta_dot0': 0.0, 'paused': False,
+            'run_id': RUN_ID}))
+
+    def publish_impacts(self, impacts, p):
+        for imp in impacts:
+            clock = self.Clock()
+            clock.clock.sec, clock.clock.nanosec = rm.seconds_to_stamp_fields(imp.time)
+            self.clock_pub.publish(clock)
+            rec = rm.ImpactRecord(impact=imp, mass=p.mass, leg_length=p.leg_length,
+                                  gravity=p.gravity, model=MODEL, run_id=RUN_ID)
+            self.impact_pub.publish(rm.build_impact(rec))
+
+    def summary_steps(self):
+        return [int({kv.key: kv.value for kv in s.values}['step'])
+                for s in self.summaries]
+
+    def wait_summary_step(self, step):
+        self.tn.spin_until(lambda: step in self.summary_steps(), TIMEOUT,
+                           f'analysis summary of step {step}')
+
+
+@pytest.fixture
+def harness():
+    h = Harness()
+    yield h
+    h.close()
+
+
+def start_analyzer(name='analyzer', params=None, extra=()):
+    args = ros_helpers.ros_args(params, node_name=name if name != 'analyzer' else None)
+    return ros_helpers.NodeProcess(
+        ros_helpers.executable_command('rimless_analyzer') + args + list(extra))
+
+
+def assert_clean_exit(proc, sig):
+    rc = proc.stop(sig)
+    assert rc == 0, proc.output()
+    assert 'Traceback' not in proc.stderr, proc.output()
+
+
+def kv(status):
+    return {k.key: k.value for k in status.values}
+
+
+def check_estimates(h, p, v_eq):
+    """Check the published gains against the closed forms (r_bar, eigenvalue exact)."""
+    c = math.cos(p.alpha)
+    r_bar = [m.data for m in h.values['r_bar']]
+    eig = [m.data for m in h.values['eigenvalue']]
+    q_bar = [m.data for m in h.values['q_bar']]
+    assert len(r_bar) >= 3 and len(eig) >= 3 and len(q_bar) >= 3
+    assert max(abs(v - c) for v in r_bar) <= NOISE
+    assert max(abs(v - c * c) for v in eig) <= NOISE
+    assert abs(q_bar[-1] - c) <= NOISE
+    assert all(not math.isnan(m.data) for v in h.values.values() for m in v)
+
+
+def test_analyzer_matches_closed_forms(harness, run):
+    p, impacts, stances = run
+    c = math.cos(p.alpha)
+    v_eq = theory.theta_dot_minus_eq(p, MODEL)
+    t_star = theory.step_period(p, MODEL)
+    with start_analyzer() as proc:
+        harness.wait_for_analyzer('analyzer')
+        harness.publish_status(p)
+        # Joint states of stance 3 (fully inside it): E(x) is constant (eq. 3.03).
+        st = stances[3]
+        samples = [st.t0 + (k + 1) * st.duration / 12 for k in range(11)]
+        harness.publish_impacts(impacts, p)
+        harness.wait_summary_step(60)
+        for t in samples:
+            th, v = (float(x) for x in st.sample(t))
+            harness.joint_pub.publish(rm.build_joint_state(t, th, th, v))
+        harness.tn.spin_until(lambda: len(harness.values['energy_linearized']) >= 11,
+                              TIMEOUT, 'energy samples')
+        assert proc.poll() is None, proc.output()
+        check_estimates(harness, p, v_eq)
+        periods = [m.data for m in harness.values['step_period']]
+        assert len(periods) == 60
+        assert periods == pytest.approx([i.period for i in impacts], rel=1e-15)
+        # The state error after 59 return maps is ~0.5 cos^2(alpha)^59 ~ 2e-8 relative.
+        assert abs(periods[-1] - t_star) <= 1e-6 * t_star
+        errors = [m.data for m in harness.values['step_error_minus']]
+        assert errors == pytest.approx([i.theta_dot_minus - v_eq for i in impacts],
+                                       abs=1e-12)
+        e_lin = [m.data for m in harness.values['energy_linearized']]
+        e_ref = float(theory.linearized_energy(p, st.theta0, st.theta_dot0))
+        assert max(abs(e - e_ref) for e in e_lin) <= 1e-12 * p.p_max
+        k = [m.data for m in harness.values['energy_kinetic']]
+        assert k[0] == pytest.approx(0.5 * float(st.sample(samples[0])[1]) ** 2, rel=1e-12)
+        last = kv(harness.summaries[-1])
+        assert float(last['r_bar_theory']) == pytest.approx(c, abs=1e-15)
+        assert float(last['eigenvalue_theory']) == pytest.approx(c * c, abs=1e-15)
+        assert float(last['theta_dot_minus_eq']) == pytest.approx(v_eq, rel=1e-15)
+        assert float(last['t_star']) == pytest.approx(t_star, rel=1e-15)
+        assert 'noise_floor' in last and last['segment'] == '0'
+        assert_clean_exit(proc, signal.SIGINT)
+
+
+def test_analyzer_restart_recovers_from_transient_local(harness, run):
+    p, impacts, _ = run
+    c = math.cos(p.alpha)
+    v_eq = theory.theta_dot_minus_eq(p, MODEL)
+    first = start_analyzer('analyzer_a')
+    try:
+        harness.wait_for_analyzer('analyzer_a')
+        harness.publish_impacts(impacts[:30], p)
+        harness.wait_summary_step(30)
+    finally:
+        first.stop(signal.SIGKILL)  # a crash mid-run
+        first.__exit__(None, None, None)
+    harness.clear()
+    with start_analyzer('analyzer_b') as second:
+        harness.wait_for_analyzer('analyzer_b')
+        # The restarted analyzer got steps 1..30 from the transient_local history.
+        from std_srvs.srv import Trigger
+        client = harness.tn.node.create_client(Trigger, '/analyzer_b/summary')
+
+        def seen_30():
+            segs = json.loads(harness.tn.call(client, Trigger.Request()).message)
+            return bool(segs) and segs[-1]['last_step'] == 30
+        harness.tn.spin_until(seen_30, TIMEOUT, 'analyzer_b to replay steps 1..30')
+        segs = json.loads(harness.tn.call(client, Trigger.Request()).message)
+        assert len(segs) == 1 and segs[0]['first_step'] == 1 and segs[0]['impacts'] == 30
+        harness.clear()
+        harness.publish_impacts(impacts[30:], p)
+        harness.wait_summary_step(60)
+        check_estimates(harness, p, v_eq)
+        last = kv(harness.summaries[-1])
+        assert last['segment'] == '0' and last['gap'] == '0'
+        segs = json.loads(harness.tn.call(client, Trigger.Request()).message)
+        assert segs[0]['impacts'] == 60 and abs(segs[0]['q_bar_est'] - c) <= NOISE
+        # ~/reset clears the analysis.
+        reset = harness.tn.node.create_client(Trigger, '/analyzer_b/reset')
+        assert harness.tn.call(reset, Trigger.Request()).success
+        assert json.loads(harness.tn.call(client, Trigger.Request()).message) == []
+        assert_clean_exit(second, signal.SIGTERM)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signals_exit_zero(harness, sig):
+    with start_analyzer('analyzer_sig') as proc:
+        harness.wait_for_analyzer('analyzer_sig')
+        assert_clean_exit(proc, sig)
+
+
+def test_params_file_remap_and_sim_time_default(harness):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, 'analyzer.yaml')
+        with open(path, 'w') as f:
+            f.write('other:\n  ros__parameters:\n    noise_floor: 1.0e-8\n')
+        with start_analyzer('other', extra=['--params-file', path]) as proc:
+            harness.wait_for_analyzer('other')
+            got = ros_helpers.get_parameters(harness.tn, 'other',
+                                             ['noise_floor', 'use_sim_time', 'rerun'])
+            assert got == {'noise_floor': 1e-8, 'use_sim_time': True, 'rerun': 'off'}
+            res = ros_helpers.set_parameters(harness.tn, 'other', {'noise_floor': 0.5})
+            assert not res[0].successful
+            assert_clean_exit(proc, signal.SIGINT)
+    with start_analyzer('analyzer_wall', params={'use_sim_time': False}) as proc:
+        harness.wait_for_analyzer('analyzer_wall')
+        got = ros_helpers.get_parameters(harness.tn, 'analyzer_wall', ['use_sim_time'])
+        assert got == {'use_sim_time': False}
+        assert_clean_exit(proc, signal.SIGINT)
+
+
+@pytest.mark.parametrize('params,needle', [
+    ({'rerun': 'bogus'}, "rerun must be one of off | file | grpc, got 'bogus'"),
+    ({'noise_floor': 0.5}, 'noise_floor'),
+])
+def test_bad_parameters_one_line_exit_2(params, needle):
+    proc = start_analyzer(params=params)
+    with proc:
+        rc = proc.wait(TIMEOUT)
+    assert rc == 2, proc.output()
+    assert needle in proc.stderr and 'Traceback' not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.output()
