@@ -1,0 +1,339 @@
+"""
+``rimless demo``: run the simulator and the analyzer and show theory next to measurement.
+
+Starts ``rimless_simulator`` and ``rimless_analyzer`` as separate processes
+(as a launch file would), with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.  The
+simulator starts paused with ``max_steps`` = --steps; once the analyzer is
+subscribed the demo resumes it, follows ``/rimless/impact`` and
+``/rimless/analysis/summary`` (progress line), applies each ``--change
+STEP:ALPHA:PHI`` through the simulator's ``set_parameters_atomically``
+service when impact STEP arrives (it takes effect at the next impact), and
+finally asks the analyzer (``/analyzer/summary``) for its per-segment
+results: the table shows the closed forms (theta_dot^-_eq, theta_dot^+_eq
+eq. 2.12, T*, R_bar eq. 2.14, Q_bar eq. 4.12, eigenvalue eq. 4.13) next to
+what the analyzer measured through the ROS pipeline.
+
+Both children are stopped on every exit path (SIGINT, then SIGTERM/SIGKILL).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from rimless_ros import ros_messages as wire
+from rimless_ros.params import MODELS, ParameterError, WheelParams
+from rimless_ros.process import Child, node_command, ros_param_args, stop_all
+
+DISCOVERY_TIMEOUT = 30.0
+"""Seconds to wait for the nodes to come up and match (discovery takes ~2.6 s)."""
+STALL_TIMEOUT = 30.0
+"""Seconds without a new impact after which the demo gives up."""
+
+
+class DemoError(Exception):
+    """A failure reported as one line with a non-zero exit status."""
+
+
+def _change(text: str) -> Tuple[int, float, float]:
+    parts = text.split(':')
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        step, alpha, phi = int(parts[0]), float(parts[1]), float(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f'expected STEP:ALPHA:PHI (integer step >= 1, angles in rad), got {text!r}') from None
+    if step < 1 or not (math.isfinite(alpha) and math.isfinite(phi)):
+        raise argparse.ArgumentTypeError(
+            f'expected STEP >= 1 and finite ALPHA, PHI [rad], got {text!r}')
+    return step, alpha, phi
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``rimless demo`` options."""
+    from rimless_ros.cli import finite_float, positive_int
+    parser.add_argument('--steps', type=positive_int, default=50,
+                        help='impacts to simulate (50)')
+    parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
+                        help='angle between legs [rad] (pi/6)')
+    parser.add_argument('--phi', type=finite_float, default=0.1, help='slope [rad] (0.1)')
+    parser.add_argument('--model', choices=MODELS, default='nonlinear',
+                        help='stance model (nonlinear)')
+    parser.add_argument('--real-time-factor', type=finite_float, default=5.0,
+                        help='sim s per wall s, 0 = as fast as possible (5)')
+    parser.add_argument('--change', type=_change, action='append', default=[],
+                        metavar='STEP:ALPHA:PHI',
+                        help='at impact STEP set alpha and phi [rad] atomically (repeatable; '
+                             'takes effect at the next impact)')
+    parser.add_argument('--rrd', default=None, metavar='PATH',
+                        help='let the analyzer write a Rerun recording to PATH')
+    parser.add_argument('--json', action='store_true', help='print the segments as JSON')
+
+
+def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
+    """Check every parameter set up front (one-line errors, nothing started)."""
+    from rimless_ros.cli import UsageError
+    WheelParams(alpha=args.alpha, phi=args.phi)
+    if args.real_time_factor < 0.0:
+        raise UsageError(f'--real-time-factor must be >= 0, got {args.real_time_factor!r}')
+    changes = []
+    for step, alpha, phi in sorted(args.change):
+        if step >= args.steps:
+            raise UsageError(f'--change step {step} must be < --steps ({args.steps})')
+        try:
+            changes.append((step, WheelParams(alpha=alpha, phi=phi)))
+        except ParameterError as exc:
+            raise ParameterError(f'--change {step}:{alpha}:{phi}: {exc}') from None
+    return changes
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; return the exit status (0 ok, 1 failure, 130 interrupted)."""
+    changes = _validate(args)
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    children: List[Child] = []
+    try:
+        children = _start_children(args)
+        segments = _follow(args, changes, children)
+    except DemoError as exc:
+        sys.stderr.write(f'rimless demo: error: {exc}\n')
+        return 1
+    except KeyboardInterrupt:
+        sys.stderr.write('rimless demo: interrupted\n')
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        stop_all(children)
+        signal.signal(signal.SIGTERM, previous_term)
+    if args.json:
+        from rimless_ros.cli import print_json
+        print_json({'steps': args.steps, 'segments': segments})
+    else:
+        print(format_segments(segments))
+    return 0
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _start_children(args: argparse.Namespace) -> List[Child]:
+    sim_params: Dict[str, object] = {
+        'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
+        'real_time_factor': float(args.real_time_factor), 'max_steps': int(args.steps),
+        'start_paused': True}
+    ana_params: Dict[str, object] = {'use_sim_time': True}
+    if args.rrd:
+        ana_params.update({'rerun': 'file', 'rerun_path': args.rrd})
+    children = []
+    try:
+        children.append(Child('rimless_simulator', node_command(
+            'rimless_simulator', 'rimless_ros.simulator_node') + ros_param_args(sim_params)))
+        children.append(Child('rimless_analyzer', node_command(
+            'rimless_analyzer', 'rimless_ros.analyzer_node') + ros_param_args(ana_params)))
+    except OSError as exc:
+        stop_all(children)
+        raise DemoError(f'cannot start the nodes: {exc}') from None
+    return children
+
+
+def _check_children(children: Sequence[Child]) -> None:
+    for child in children:
+        code = child.poll()
+        if code is not None:
+            tail = child.stderr_tail() or 'no output'
+            raise DemoError(f'{child.name} exited with status {code}: {tail}')
+
+
+def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
+            children: Sequence[Child]) -> List[Dict[str, Any]]:
+    """Drive the run through an rclpy node of its own; return the analyzer's segments."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    context = Context()
+    # Our own SIGINT handling (KeyboardInterrupt): the children must be stopped.
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = rclpy.create_node('rimless_demo', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        return _Driver(node, executor, args, changes, children).run()
+    finally:
+        if node is not None:
+            node.destroy_node()
+        context.try_shutdown()
+
+
+class _Driver:
+    """The demo's client side: wait for the graph, resume, follow, apply changes."""
+
+    def __init__(self, node: Any, executor: Any, args: argparse.Namespace,
+                 changes: List[Tuple[int, WheelParams]], children: Sequence[Child]) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import SetBool, Trigger
+        self.node, self.executor, self.args = node, executor, args
+        self.changes = list(changes)
+        self.children = children
+        self.last_step = 0
+        self.run_id: Optional[int] = None
+        self.last_summary: Dict[str, str] = {}
+        self.last_impact_wall = time.monotonic()
+        latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(JointState, wire.TOPIC_IMPACT, self._on_impact, latched)
+        node.create_subscription(DiagnosticStatus, wire.ANALYSIS_PREFIX + 'summary',
+                                 self._on_summary, 100)
+        self.pause = node.create_client(SetBool, '/simulator/pause')
+        self.set_atomic = node.create_client(SetParametersAtomically,
+                                             '/simulator/set_parameters_atomically')
+        self.summary = node.create_client(Trigger, '/analyzer/summary')
+        self.trigger_type, self.setbool_type = Trigger, SetBool
+        self.atomic_type = SetParametersAtomically
+
+    # -- callbacks ---------------------------------------------------------
+    def _on_impact(self, msg: Any) -> None:
+        record = wire.parse_impact(msg)
+        if self.run_id is None:
+            self.run_id = record.run_id
+        if record.run_id == self.run_id:
+            self.last_step = max(self.last_step, record.impact.step)
+            self.last_impact_wall = time.monotonic()
+
+    def _on_summary(self, msg: Any) -> None:
+        self.last_summary = {kv.key: kv.value for kv in msg.values}
+
+    # -- helpers -----------------------------------------------------------
+    def _spin_until(self, predicate: Any, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            _check_children(self.children)
+            if time.monotonic() > deadline:
+                raise DemoError(f'timed out after {timeout:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _call(self, client: Any, request: Any, what: str) -> Any:
+        self._spin_until(client.service_is_ready, DISCOVERY_TIMEOUT, what)
+        future = client.call_async(request)
+        self._spin_until(future.done, DISCOVERY_TIMEOUT, f'the answer of {what}')
+        return future.result()
+
+    def _progress(self, final: bool = False) -> None:
+        s = self.last_summary
+        eig = s.get('eigenvalue_est') or s.get('eigenvalue_secant') or '-'
+        text = (f'\rstep {self.last_step}/{self.args.steps}  alpha {s.get("alpha", "-")[:8]}  '
+                f'theta_dot^- {s.get("theta_dot_minus", "-")[:10]}  eigenvalue {eig[:10]}  '
+                f'(theory {s.get("eigenvalue_theory", "-")[:10]})')
+        if sys.stderr.isatty() or final:
+            sys.stderr.write(text + ('\n' if final else ''))
+            sys.stderr.flush()
+
+    # -- the run -----------------------------------------------------------
+    def run(self) -> List[Dict[str, Any]]:
+        node = self.node
+        # The analyzer must be subscribed before the (volatile) joint states flow.
+        self._spin_until(lambda: node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1
+                         and self.summary.service_is_ready() and self.pause.service_is_ready(),
+                         DISCOVERY_TIMEOUT, 'the simulator and the analyzer to start')
+        self._call(self.pause, self.setbool_type.Request(data=False), '/simulator/pause')
+        shown = -1
+        while self.last_step < self.args.steps:
+            self._spin_until(lambda: self.last_step != shown or self._stalled(), STALL_TIMEOUT,
+                             'impacts')
+            if self._stalled():
+                raise DemoError(f'no impact for {STALL_TIMEOUT:g} s after step '
+                                f'{self.last_step}; the wheel stopped walking (try a steeper '
+                                'slope or see rimless theory)')
+            shown = self.last_step
+            while self.changes and self.last_step >= self.changes[0][0]:
+                self._apply(*self.changes.pop(0))
+            self._progress()
+        segments = self._wait_for_analysis()
+        self._progress(final=True)
+        return segments
+
+    def _stalled(self) -> bool:
+        return time.monotonic() - self.last_impact_wall > STALL_TIMEOUT
+
+    def _apply(self, step: int, params: WheelParams) -> None:
+        from rclpy.parameter import Parameter
+        request = self.atomic_type.Request()
+        request.parameters = [Parameter('alpha', value=params.alpha).to_parameter_msg(),
+                              Parameter('phi', value=params.phi).to_parameter_msg()]
+        result = self._call(self.set_atomic, request, 'set_parameters_atomically').result
+        if not result.successful:
+            raise DemoError(f'the simulator rejected --change {step}: {result.reason}')
+
+    def _wait_for_analysis(self) -> List[Dict[str, Any]]:
+        """Ask the analyzer until it has analysed every impact of the run."""
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT
+        while True:
+            response = self._call(self.summary, self.trigger_type.Request(), '/analyzer/summary')
+            segments = [s for s in json.loads(response.message or '[]')
+                        if self.run_id is None or s.get('run_id') == self.run_id]
+            done = max((s.get('last_step') or 0 for s in segments), default=0)
+            if done >= self.args.steps:
+                return segments
+            if time.monotonic() > deadline:
+                raise DemoError(f'the analyzer reported {done} of {self.args.steps} impacts')
+            # Poll again after a short spin (keeps the subscriptions serviced).
+            poll_end = time.monotonic() + 0.2
+            self._spin_until(lambda: time.monotonic() > poll_end, 1.0, 'the analyzer')
+
+
+ROWS = (
+    ('theta_dot^-_eq [rad/s]', 'theta_dot_minus_eq', ('theta_dot_minus_last',)),
+    ('theta_dot^+_eq [rad/s]', 'theta_dot_plus_eq', ('theta_dot_plus_last',)),
+    ('T* [s]', 't_star', ('period_last',)),
+    ('R_bar (eq. 2.14)', 'r_bar_theory', ('r_bar_est', 'r_bar_secant')),
+    ('Q_bar (eq. 4.12)', 'q_bar_theory', ('q_bar_est', 'q_bar_secant')),
+    ('eigenvalue (eq. 4.13)', 'eigenvalue_theory', ('eigenvalue_est', 'eigenvalue_secant')),
+)
+
+
+def _measured(seg: Dict[str, Any], keys: Sequence[str]) -> Optional[float]:
+    for k in keys:
+        if seg.get(k) is not None:
+            return seg[k]
+    return None
+
+
+def format_segments(segments: Sequence[Dict[str, Any]]) -> str:
+    """Return the theory-vs-measured table, one block per parameter segment."""
+    from rimless_ros.cli import format_table
+    blocks = []
+    for seg in segments:
+        rows = []
+        for label, theory_key, measured_keys in ROWS:
+            th, me = seg.get(theory_key), _measured(seg, measured_keys)
+            err = rel = None
+            if th is not None and me is not None:
+                err = me - th
+                rel = err / th if th else None
+            rows.append((label, th, me, err, rel))
+        head = (f'segment {seg.get("segment")}: steps {seg.get("first_step")}-'
+                f'{seg.get("last_step")}  alpha {seg.get("alpha"):.6g} rad  '
+                f'phi {seg.get("phi"):.6g} rad  model {seg.get("model")}')
+        errors = (f'step errors of the last impact: theta_dot^- - eq '
+                  f'{_num(seg.get("step_error_minus_last"))} rad/s, theta_dot^+ - eq '
+                  f'{_num(seg.get("step_error_plus_last"))} rad/s')
+        blocks.append('\n'.join([head, format_table(
+            rows, ('quantity', 'theory', 'measured', 'error', 'rel. error')), errors]))
+    if not blocks:
+        return 'no segments analysed'
+    return '\n\n'.join(blocks)
+
+
+def _num(value: Any) -> str:
+    return '-' if value is None else f'{value:.3g}'

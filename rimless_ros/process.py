@@ -1,0 +1,125 @@
+"""
+Start and stop the node executables as child processes (demo, benchmarks).
+
+The children get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` forced (the
+project never discovers other hosts) and write their output to temporary
+files, so a full pipe can never block them.  :meth:`Child.stop` sends
+SIGINT, waits, then escalates to SIGTERM and SIGKILL: nothing is left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from typing import Dict, List, Optional, Sequence
+
+STOP_TIMEOUT = 10.0
+"""Seconds a child gets to exit after SIGINT (and again after SIGTERM)."""
+
+
+def node_command(executable: str, module: str) -> List[str]:
+    """
+    Return the command of console script ``executable``.
+
+    The script next to ``sys.executable`` (the venv's bin) is used when it
+    exists, else ``python -m module``.
+    """
+    path = os.path.join(os.path.dirname(sys.executable), executable)
+    if os.path.isfile(path) and os.access(path, os.X_OK):
+        return [path]
+    return [sys.executable, '-m', module]
+
+
+def child_env(extra: Optional[Dict[str, str]] = None) -> Dict[str, str]:
+    """Return the environment of a ROS child: localhost discovery, unbuffered output."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    if extra:
+        env.update(extra)
+    return env
+
+
+def ros_param_args(params: Dict[str, object]) -> List[str]:
+    """Return ``--ros-args -p name:=value ...`` (floats keep their decimal point)."""
+    out = ['--ros-args']
+    for key, value in params.items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, float):
+            text = repr(value)
+        else:
+            text = str(value)
+        out += ['-p', f'{key}:={text}']
+    return out
+
+
+class Child:
+    """One child process with its output in temporary files."""
+
+    def __init__(self, name: str, command: Sequence[str],
+                 env: Optional[Dict[str, str]] = None) -> None:
+        """Start ``command``; ``name`` is used in messages."""
+        self.name = name
+        self.command = list(command)
+        self._out = tempfile.TemporaryFile()
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(self.command, env=child_env(env), stdin=subprocess.DEVNULL,
+                                     stdout=self._out, stderr=self._err)
+        self.pid = self.proc.pid
+
+    def poll(self) -> Optional[int]:
+        """Return the exit status, or None while running."""
+        return self.proc.poll()
+
+    def stderr_tail(self, lines: int = 1) -> str:
+        """Return the last ``lines`` non-empty lines of the child's stderr."""
+        if self._err.closed:
+            return ''
+        self._err.flush()
+        self._err.seek(0)
+        text = self._err.read().decode('utf-8', 'replace')
+        tail = [line for line in text.splitlines() if line.strip()][-lines:]
+        return '\n'.join(tail)
+
+    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL until the child is gone; return its status."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if self.proc.poll() is not None:
+                break
+            try:
+                self.proc.send_signal(sig)
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        if self.proc.poll() is None:
+            self.proc.kill()
+        code = self.proc.wait()
+        return code
+
+    def close(self) -> None:
+        """Stop the child (if needed) and drop its output files."""
+        self.stop()
+        self._out.close()
+        self._err.close()
+
+
+def stop_all(children: Sequence[Child], timeout: float = STOP_TIMEOUT) -> None:
+    """Stop every child: SIGINT to all first (they shut down in parallel), then escalate."""
+    for child in children:
+        if child.poll() is None:
+            try:
+                child.proc.send_signal(signal.SIGINT)
+            except OSError:
+                pass
+    for child in children:
+        try:
+            child.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            pass
+    for child in children:
+        child.close()
