@@ -269,6 +269,57 @@ def test_replay_cli_json_and_rrd(synthetic: Dict[str, Any], tmp_path: Path) -> N
     assert verify.returncode == 0, verify.stderr
 
 
+def rrd_content(path: Path) -> Dict[Tuple[str, bool], List[str]]:
+    """
+    Return entity (path, static) -> sorted rows of an .rrd, without row ids.
+
+    Chunking and row ids depend on timing; the rows (timelines + components)
+    are what a viewer shows.  The recording-info properties (start time) are skipped.
+    """
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+    out: Dict[Tuple[str, bool], List[str]] = {}
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path.startswith('/__properties'):
+            continue
+        batch = chunk.to_record_batch()
+        table = {}
+        for name, column in zip(batch.schema.names, batch.columns):
+            if pa.types.is_duration(column.type) or pa.types.is_timestamp(column.type):
+                column = column.cast(pa.int64())  # ns, exactly (timedelta has only us)
+            table[name] = column.to_pylist()
+        names = sorted(k for k in table if k != 'rerun.controls.RowId')
+        rows = out.setdefault((chunk.entity_path, chunk.is_static), [])
+        for i in range(chunk.num_rows):
+            rows.append(repr([(k, table[k][i]) for k in names]))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def test_replay_rrd_equals_direct_logging(synthetic: Dict[str, Any], tmp_path: Path) -> None:
+    """The replay's .rrd has the entities and rows of the same messages logged in-process."""
+    from rimless_ros.pipeline import AnalysisPipeline
+    from rimless_ros.rerun_log import RerunLogger
+    direct_rrd = tmp_path / 'direct.rrd'
+    sink = RerunLogger(mode='file', target=str(direct_rrd))
+    pipeline = AnalysisPipeline(sink=sink)
+    for _, _, topic, msg in synthetic['messages']:
+        if topic == wire.TOPIC_JOINT_STATES:
+            pipeline.on_joint_state(*wire.parse_joint_state(msg))
+        elif topic == wire.TOPIC_IMPACT:
+            pipeline.on_impact(wire.parse_impact(msg))
+        elif topic == wire.TOPIC_STATUS:
+            pipeline.on_status(wire.parse_status(msg))
+    sink.close()
+    replay_rrd = tmp_path / 'replay.rrd'
+    proc = run_cli('replay', str(synthetic['path']), '--rrd', str(replay_rrd), '--quiet')
+    assert proc.returncode == 0, proc.stderr
+    want, got = rrd_content(direct_rrd), rrd_content(replay_rrd)
+    assert any(path.startswith('/stability/') for path, _ in want)
+    assert sorted(got) == sorted(want)
+    for key in want:
+        assert got[key] == want[key], key
+
+
 def test_replay_bare_mcap_file(synthetic: Dict[str, Any]) -> None:
     """A bare .mcap (no metadata.yaml) replays to the same analyses."""
     whole = rbag.replay_bag(str(synthetic['path']))
