@@ -1,0 +1,39 @@
+"""
+Launch the rimless simulator and analyzer with config/rimless.yaml (ROS 2 distro installs).
+
+    ros2 launch rimless_ros rimless.launch.py alpha:=0.4 phi:=0.12 model:=linear
+
+The launch arguments override the values of config/rimless.yaml.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+
+def generate_launch_description():
+    """Return the launch description: both nodes, config file plus launch arguments."""
+    config = os.path.join(get_package_share_directory('rimless_ros'), 'config', 'rimless.yaml')
+    alpha = LaunchConfiguration('alpha')
+    phi = LaunchConfiguration('phi')
+    model = LaunchConfiguration('model')
+    return LaunchDescription([
+        DeclareLaunchArgument('alpha', default_value='0.5235987755982988',
+                              description='angle between adjacent legs [rad], (0, pi/2)'),
+        DeclareLaunchArgument('phi', default_value='0.1',
+                              description='slope [rad], |phi| < pi/2 - alpha/2'),
+        DeclareLaunchArgument('model', default_value='nonlinear',
+                              description='stance model: nonlinear | linear'),
+        Node(package='rimless_ros', executable='rimless_simulator', name='simulator',
+             output='screen',
+             parameters=[config, {'alpha': ParameterValue(alpha, value_type=float),
+                                  'phi': ParameterValue(phi, value_type=float),
+                                  'model': ParameterValue(model, value_type=str)}]),
+        Node(package='rimless_ros', executable='rimless_analyzer', name='analyzer',
+             output='screen', parameters=[config, {'use_sim_time': True}]),
+    ])
