@@ -279,9 +279,10 @@ def bench_speed(params: WheelParams, steps_ours: int, steps_ivp: int,
         v0 = model.default_theta_dot0(params, name)
 
         def run_simulate() -> None:
-            result = model.simulate(params, name, steps_ours, theta_dot0=v0,
-                                    keep_stances=False)
-            if len(result.impacts) != steps_ours:
+            # len(result) counts the impact columns without building
+            # Impact records (those are created lazily on access).
+            result = model.simulate(params, name, steps_ours, theta_dot0=v0)
+            if len(result) != steps_ours:
                 raise RuntimeError(f'simulate stopped early: {result.reason}')
 
         def run_step_loop() -> None:

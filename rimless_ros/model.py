@@ -423,23 +423,110 @@ class HybridSimulator:
                         theta_dot_plus=theta_dot_plus, period=st.duration, direction=st.end,
                         alpha=p.alpha, phi=p.phi, alpha_next=new_params.alpha,
                         phi_next=new_params.phi)
-        foot_x, foot_z = next_foot(st.foot_x, st.foot_z, st.theta_end, theta_plus,
+        self._enter_stance(st, new_params, theta_plus, theta_dot_plus)
+        return impact
+
+    def _enter_stance(self, ended: Stance, new_params: WheelParams, theta_plus: float,
+                      theta_dot_plus: float) -> None:
+        """Start the stance after the impact that ended ``ended``; detect rest/flight."""
+        p = ended.params
+        foot_x, foot_z = next_foot(ended.foot_x, ended.foot_z, ended.theta_end, theta_plus,
                                    p.leg_length, new_params.leg_length)
+        t_impact = ended.t_end
         self.stance = solve_stance(
-            new_params, self.model, st.t_end, theta_plus, theta_dot_plus,
-            wheel_offset=st.wheel_offset + st.theta_end - theta_plus,
+            new_params, self.model, t_impact, theta_plus, theta_dot_plus,
+            wheel_offset=ended.wheel_offset + ended.theta_end - theta_plus,
             foot_x=foot_x, foot_z=foot_z)
         if trapped(new_params, self.model, theta_dot_plus):
             self.status = AT_REST
-            self.rest_time = st.t_end + rocking_rest_time(new_params, self.model, theta_plus,
+            self.rest_time = t_impact + rocking_rest_time(new_params, self.model, theta_plus,
                                                           theta_dot_plus)
             self.reason = ('at rest: after the impact at t = '
-                           f'{st.t_end:.6g} s the kinetic energy is below both mid-stance '
+                           f'{t_impact:.6g} s the kinetic energy is below both mid-stance '
                            'barriers; the rocking dies out at t = '
                            f'{self.rest_time:.6g} s')
         else:
             self._check_terminal_stance()
-        return impact
+
+    def advance_batch(self, max_impacts: int) -> Optional[Dict[str, np.ndarray]]:
+        """
+        Advance through up to ``max_impacts`` regular forward steps at once.
+
+        A regular step starts at theta^+ = phi - alpha/2 moving downhill,
+        passes upright and lands at theta^- = alpha/2 + phi with a
+        non-negative leg force throughout.  Between impacts the kinetic
+        energy obeys K^-_{i+1} = epsilon K^-_i + Delta E exactly (eq. 2.01,
+        both models), so theta_dot^-_i is known in closed form:
+        v_i^2 = s_eq + epsilon^{i-1} (v_1^2 - s_eq), s_eq = rise / (1 -
+        epsilon), with rise = theta_dot^-^2 - theta_dot^+^2 of one stance
+        (eq. 3.05 energy conservation).  Periods follow from
+        :func:`stance.forward_periods`.  The simulator ends in exactly the
+        state that as many :meth:`step` calls would give (to round-off).
+
+        Returns the impact columns (``step, time, theta_minus,
+        theta_dot_minus, theta_plus, theta_dot_plus, period``) or ``None``
+        when no regular step can be batched (pending parameters, a terminal
+        status, a stance that is not a regular forward one).
+        """
+        st = self.stance
+        p = st.params
+        if (self.done or self._pending is not None or max_impacts < 2
+                or st.end != FORWARD or st.theta0 != p.theta_plus or p.theta_minus <= 0.0):
+            return None
+        omega = p.omega
+        n = int(max_impacts)
+        cos_a = math.cos(p.alpha)
+        eps = cos_a * cos_a
+        rise = flow.speed_squared_at(self.model, omega, p.theta_plus, 0.0, p.theta_minus)
+        v1_sq = st.theta_dot_end * st.theta_dot_end
+        s_eq = rise / (1.0 - eps)
+        k = np.arange(n, dtype=float)
+        v_minus = np.sqrt(s_eq + eps ** k * (v1_sq - s_eq))
+        v_minus[0] = st.theta_dot_end
+        v_plus_after = cos_a * v_minus
+        v_plus_before = np.concatenate(([st.theta_dot0], v_plus_after[:-1]))
+        # Regularity of stance j (j >= 2 here; the first one is already solved).
+        g, ell = p.gravity, p.leg_length
+        if p.theta_plus < 0.0:
+            passes = flow_margin_vec(self.model, omega, p.theta_plus, v_plus_before) > 0.0
+        else:
+            passes = np.ones(n, dtype=bool)
+        force_ok = ((g * math.cos(p.theta_minus) - ell * v_minus ** 2 >= 0.0)
+                    & (g * math.cos(p.theta_plus) - ell * v_plus_before ** 2 >= 0.0))
+        regular = passes & force_ok
+        regular[0] = True
+        bad = np.flatnonzero(~regular)
+        count = int(bad[0]) if bad.size else n
+        v_minus = v_minus[:count]
+        v_plus_after = v_plus_after[:count]
+        periods = flow.forward_periods(self.model, omega, p.theta_plus, p.theta_minus,
+                                       v_plus_before[:count], v_minus)
+        periods[0] = st.duration
+        times = st.t0 + np.cumsum(periods)
+        steps = self.step_index + 1 + np.arange(count)
+        # The last regular stance, rebuilt as step() would have left it ...
+        offset = st.wheel_offset + (count - 1) * (p.theta_minus - p.theta_plus)
+        dx, dz = next_foot(0.0, 0.0, p.theta_minus, p.theta_plus, ell)
+        last = Stance(params=p, model=self.model,
+                      t0=float(times[-2]) if count > 1 else st.t0,
+                      theta0=p.theta_plus,
+                      theta_dot0=float(v_plus_before[count - 1]), end=FORWARD,
+                      duration=float(periods[-1]), theta_end=p.theta_minus,
+                      theta_dot_end=float(v_minus[-1]), wheel_offset=offset,
+                      foot_x=st.foot_x + (count - 1) * dx, foot_z=st.foot_z + (count - 1) * dz)
+        # ... and the impact that ends it opens the next stance.
+        self.step_index += count
+        self._enter_stance(last, p, p.theta_plus, float(v_plus_after[-1]))
+        return {'step': steps, 'time': times, 'theta_minus': np.full(count, p.theta_minus),
+                'theta_dot_minus': v_minus, 'theta_plus': np.full(count, p.theta_plus),
+                'theta_dot_plus': v_plus_after, 'period': periods}
+
+
+def flow_margin_vec(model: str, omega: float, theta: float, theta_dot: np.ndarray) -> np.ndarray:
+    """Vectorized :func:`stance.margin` over rates at one angle."""
+    if model == flow.NONLINEAR:
+        return theta_dot * theta_dot / (4.0 * omega * omega) - math.sin(theta / 2.0) ** 2
+    return theta_dot * theta_dot - omega * omega * theta * theta
 
 
 def check_theta_dot0(value: object) -> float:
@@ -451,14 +538,24 @@ def check_theta_dot0(value: object) -> float:
     return float(value)
 
 
+IMPACT_COLUMNS = ('step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+                  'theta_dot_plus', 'period')
+"""Numeric :class:`Impact` fields stored column-wise by :class:`SimulationResult`."""
+
+BATCH_SIZE = 4096
+"""Regular steps handled per :meth:`HybridSimulator.advance_batch` call in :func:`simulate`."""
+
+
 @dataclass
 class SimulationResult:
     """
-    Outcome of :func:`simulate`.
+    Outcome of :func:`simulate` (one parameter set for the whole run).
 
     ``status`` is one of :data:`STATUSES`; ``reason`` explains it.
     ``rest_time`` [s] is set for ``at_rest``; ``flight`` holds the lift-off
-    state (time, theta, theta_dot) for ``flight``.
+    state (time, theta, theta_dot) for ``flight``.  Impacts are stored as
+    columns (:meth:`column`); :attr:`impacts` and :attr:`stances` build the
+    record objects on first use.
     """
 
     params: WheelParams
@@ -466,31 +563,90 @@ class SimulationResult:
     theta_dot0: float
     status: str
     reason: str
-    impacts: List[Impact] = field(default_factory=list)
-    stances: List[Stance] = field(default_factory=list)
+    columns: Dict[str, np.ndarray]
+    forward: np.ndarray
+    first_stance: Stance
+    last_stance: Stance
     rest_time: Optional[float] = None
     flight: Optional[Dict[str, float]] = None
+    _impacts: Optional[List[Impact]] = field(default=None, repr=False)
+    _stances: Optional[List[Stance]] = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        """Return the number of impacts."""
+        return int(self.forward.size)
 
     def column(self, name: str) -> np.ndarray:
-        """Return one impact field over all impacts as an array."""
-        return np.array([getattr(i, name) for i in self.impacts], dtype=float)
+        """Return one numeric impact field (see :data:`IMPACT_COLUMNS`) over all impacts."""
+        if name == 'direction':
+            return np.where(self.forward, 1.0, -1.0)
+        return self.columns[name]
+
+    @property
+    def impacts(self) -> List[Impact]:
+        """Return the impacts as :class:`Impact` records."""
+        if self._impacts is None:
+            p = self.params
+            c = self.columns
+            self._impacts = [
+                Impact(step=int(c['step'][k]), time=float(c['time'][k]),
+                       theta_minus=float(c['theta_minus'][k]),
+                       theta_dot_minus=float(c['theta_dot_minus'][k]),
+                       theta_plus=float(c['theta_plus'][k]),
+                       theta_dot_plus=float(c['theta_dot_plus'][k]),
+                       period=float(c['period'][k]),
+                       direction=FORWARD if self.forward[k] else BACKWARD,
+                       alpha=p.alpha, phi=p.phi, alpha_next=p.alpha, phi_next=p.phi)
+                for k in range(len(self))]
+        return self._impacts
+
+    @property
+    def stances(self) -> List[Stance]:
+        """Return every stance phase, the first (t = 0) to the last (after the last impact)."""
+        if self._stances is None:
+            out = [self.first_stance]
+            for impact in self.impacts[:-1]:
+                prev = out[-1]
+                nxt = self.impacts[len(out)]
+                fx, fz = next_foot(prev.foot_x, prev.foot_z, impact.theta_minus,
+                                   impact.theta_plus, self.params.leg_length)
+                out.append(Stance(
+                    params=self.params, model=self.model, t0=impact.time,
+                    theta0=impact.theta_plus, theta_dot0=impact.theta_dot_plus,
+                    end=nxt.direction, duration=nxt.period, theta_end=nxt.theta_minus,
+                    theta_dot_end=nxt.theta_dot_minus,
+                    wheel_offset=prev.wheel_offset + impact.theta_minus - impact.theta_plus,
+                    foot_x=fx, foot_z=fz))
+            if len(self):
+                out.append(self.last_stance)
+            self._stances = out
+        return self._stances
 
     def sample(self, rate: float, t_max: Optional[float] = None) -> Dict[str, np.ndarray]:
-        """Sample all stances at ``rate`` [Hz]; returns time, theta, theta_dot, step."""
-        out_t, out_th, out_v, out_s = [], [], [], []
-        for k, st in enumerate(self.stances):
+        """
+        Sample all stances on the grid k / ``rate`` [Hz].
+
+        Returns arrays ``time`` [s], ``theta`` [rad], ``theta_dot`` [rad/s],
+        ``wheel_rotation`` [rad] and ``stance`` (index into :attr:`stances`).
+        A final stance without an end (rest) is sampled for 1 s.
+        """
+        out_t, out_th, out_v, out_w, out_s = [], [], [], [], []
+        stances = self.stances
+        for k, st in enumerate(stances):
             end = st.t_end if math.isfinite(st.t_end) else st.t0 + 1.0
             if t_max is not None:
                 end = min(end, t_max)
             t = np.arange(math.ceil(st.t0 * rate), math.floor(end * rate) + 1) / rate
-            t = t[(t >= st.t0) & (t < end)] if k + 1 < len(self.stances) else t[t >= st.t0]
+            t = t[(t >= st.t0) & (t < end)] if k + 1 < len(stances) else t[t >= st.t0]
             th, v = st.sample(t)
             out_t.append(t)
             out_th.append(th)
             out_v.append(v)
+            out_w.append(th + st.wheel_offset)
             out_s.append(np.full(t.shape, k, dtype=int))
         return {'time': np.concatenate(out_t), 'theta': np.concatenate(out_th),
-                'theta_dot': np.concatenate(out_v), 'stance': np.concatenate(out_s)}
+                'theta_dot': np.concatenate(out_v), 'wheel_rotation': np.concatenate(out_w),
+                'stance': np.concatenate(out_s)}
 
 
 def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
@@ -498,25 +654,38 @@ def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
     """
     Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
 
-    ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.
+    ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.  Runs of
+    regular forward steps are computed in closed-form batches
+    (:meth:`HybridSimulator.advance_batch`), every other impact one by one
+    (:meth:`HybridSimulator.step`).  ``keep_stances`` is accepted for
+    compatibility; stances are rebuilt from the impacts on demand.
     """
+    del keep_stances
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ParameterError(f'steps must be an integer in [0, inf), got {steps!r}')
     sim = HybridSimulator(params, model, theta_dot0)
-    result = SimulationResult(params=params, model=sim.model,
-                              theta_dot0=sim.stance.theta_dot0, status=WALKING, reason='')
-    stances = [sim.stance]
-    impacts = result.impacts
-    while len(impacts) < steps and not sim.done:
-        impact = sim.step()
-        if impact is None:
-            break
-        impacts.append(impact)
-        if keep_stances:
-            stances.append(sim.stance)
-    result.stances = stances if keep_stances else [sim.stance]
-    result.status = sim.status
-    result.reason = sim.reason if sim.done else f'{len(impacts)} impacts simulated'
-    result.rest_time = sim.rest_time
-    result.flight = sim.flight_state
-    return result
+    first = sim.stance
+    chunks: List[Dict[str, np.ndarray]] = []
+    forward: List[np.ndarray] = []
+    done = 0
+    while done < steps and not sim.done:
+        batch = sim.advance_batch(min(BATCH_SIZE, steps - done))
+        if batch is None:
+            impact = sim.step()
+            if impact is None:
+                break
+            batch = {name: np.array([float(getattr(impact, name))]) for name in IMPACT_COLUMNS}
+            forward.append(np.array([impact.direction == FORWARD]))
+        else:
+            forward.append(np.ones(batch['step'].size, dtype=bool))
+        chunks.append(batch)
+        done += batch['step'].size
+    columns = {name: (np.concatenate([c[name] for c in chunks]) if chunks else np.empty(0))
+               for name in IMPACT_COLUMNS}
+    return SimulationResult(
+        params=params, model=sim.model, theta_dot0=first.theta_dot0, status=sim.status,
+        reason=sim.reason if sim.done else f'{done} impacts simulated',
+        columns=columns,
+        forward=np.concatenate(forward) if forward else np.empty(0, dtype=bool),
+        first_stance=first, last_stance=sim.stance, rest_time=sim.rest_time,
+        flight=sim.flight_state)

@@ -326,3 +326,36 @@ def test_invalid_model_and_steps():
         model.simulate(WheelParams(0.5, 0.1), 'chaotic', 3)
     with pytest.raises(ParameterError, match='steps must be an integer'):
         model.simulate(WheelParams(0.5, 0.1), 'linear', -1)
+
+
+@pytest.mark.parametrize('m', MODELS)
+@pytest.mark.parametrize('alpha,phi,v0', [
+    (math.pi / 6, 0.1, None),                 # walking
+    (math.pi / 4, 0.02, None),                # no gait: trapped at once
+    (math.pi / 4, 0.066, 2.5),                # just below phi_min: 8 steps, then trapped
+    (math.pi / 8, 0.2, 1.2),                  # converges up into lift-off
+    (0.4, 0.3, 0.5),                          # theta^+ > 0: no barrier at all
+])
+def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
+    """simulate() batches regular steps (K recurrence, eq. 2.01): same as step()."""
+    p = WheelParams(alpha, phi)
+    batched = model.simulate(p, m, 300, theta_dot0=v0)
+    sim = model.HybridSimulator(p, m, v0)
+    stepped = []
+    while len(stepped) < 300 and not sim.done:
+        impact = sim.step()
+        if impact is None:
+            break
+        stepped.append(impact)
+    assert batched.status == sim.status
+    assert len(batched) == len(stepped)
+    for name in model.IMPACT_COLUMNS:
+        np.testing.assert_allclose(batched.column(name),
+                                   [getattr(i, name) for i in stepped], rtol=1e-13, atol=0)
+    assert [i.direction for i in batched.impacts] == [i.direction for i in stepped]
+    last_b, last_s = batched.stances[-1], sim.stance
+    assert last_b.t0 == pytest.approx(last_s.t0, rel=1e-13)
+    assert last_b.foot_x == pytest.approx(last_s.foot_x, rel=1e-12)
+    assert last_b.wheel_offset == pytest.approx(last_s.wheel_offset, rel=1e-13)
+    if sim.rest_time is not None:
+        assert batched.rest_time == pytest.approx(sim.rest_time, rel=1e-12)
