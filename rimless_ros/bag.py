@@ -499,20 +499,18 @@ def _types_from_schema(schema: Any) -> Dict[str, Any]:
 
 def _mcap_records(path: Path, warnings: List[str], quiet: bool = False) -> Iterator[Any]:
     """Yield the records of an MCAP file up to the first unreadable one."""
-    from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
+    size = path.stat().st_size
     with path.open('rb') as fh:
         try:
             for record in StreamReader(fh, record_size_limit=2 ** 31).records:
                 yield record
-        except (McapError, ValueError, EOFError, OSError, IndexError, KeyError,
-                UnicodeDecodeError) as exc:
-            if not quiet:
-                warnings.append(f'stopped reading at byte {fh.tell()} of '
-                                f'{path.stat().st_size}: {_reason(exc) or type(exc).__name__}')
         except Exception as exc:  # noqa: B902 - any decoding failure ends the readable prefix
+            # EndOfFile, struct.error, zstd/lz4 errors...: an incomplete record.
             if not quiet:
-                warnings.append(f'stopped reading at byte {fh.tell()}: {type(exc).__name__}')
+                detail = _reason(exc) if exc.args else type(exc).__name__
+                warnings.append(f'stopped reading {str(path)!r} at byte {fh.tell()} of '
+                                f'{size}: incomplete or corrupt record ({detail})')
 
 
 def _looks_truncated(path: Path) -> bool:
@@ -619,6 +617,18 @@ def make_pipeline(sink: Any) -> Any:
     return cls(sink=sink)
 
 
+def _require_impacts(path: str, contents: BagContents) -> None:
+    """Raise :class:`BagError` unless the bag has a JointState ``/rimless/impact`` topic."""
+    impact_type = contents.topics.get(REQUIRED_TOPIC, ('', 0))[0]
+    if REQUIRED_TOPIC in contents.topics and impact_type in ('', MSG_JOINT_STATE):
+        return
+    listing = ', '.join(f'{t} ({ty})' for t, (ty, _) in sorted(contents.topics.items()))
+    where = (f'the readable prefix of the truncated bag {path!r}' if contents.truncated
+             else f'bag {path!r}')
+    raise BagError(f'{where} has no {REQUIRED_TOPIC} ({MSG_JOINT_STATE}) topic; '
+                   f'it holds: {listing or "no topics"}')
+
+
 def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
                progress: Optional[Callable[[int, int], None]] = None) -> ReplayResult:
     """
@@ -634,12 +644,7 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
     with BagReader(path) as reader:
         contents = reader.contents
         topics_in_bag = {t: ty for t, (ty, _) in contents.topics.items()}
-        impact_type = contents.topics.get(REQUIRED_TOPIC, ('', 0))[0]
-        if REQUIRED_TOPIC not in contents.topics or (
-                impact_type and impact_type != MSG_JOINT_STATE):
-            listing = ', '.join(f'{t} ({ty})' for t, ty in sorted(topics_in_bag.items()))
-            raise BagError(f'bag {path!r} has no {REQUIRED_TOPIC} ({MSG_JOINT_STATE}) topic; '
-                           f'it holds: {listing or "no topics"}')
+        _require_impacts(path, contents)
         wanted = [t for t in REPLAY_TOPICS
                   if contents.topics.get(t, ('', 0))[0] in ('', TOPIC_SPECS[t].msgtype)]
         for topic in REPLAY_TOPICS:
@@ -763,11 +768,7 @@ def run_replay(args: argparse.Namespace) -> int:
         raise UsageError(f'--rrd {args.rrd!r}: directory {str(rrd.parent)!r} does not exist')
     # Check the bag before creating the recording, so a bad bag leaves no file behind.
     with BagReader(args.bag) as probe:
-        if REQUIRED_TOPIC not in probe.contents.topics:
-            listing = ', '.join(f'{t} ({ty})' for t, (ty, _) in
-                                sorted(probe.contents.topics.items()))
-            raise BagError(f'bag {args.bag!r} has no {REQUIRED_TOPIC} ({MSG_JOINT_STATE}) '
-                           f'topic; it holds: {listing or "no topics"}')
+        _require_impacts(args.bag, probe.contents)
     try:
         rerun_log = importlib.import_module('rimless_ros.rerun_log')
     except ImportError as exc:

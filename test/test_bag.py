@@ -419,7 +419,8 @@ def test_replay_truncated_bag_analyzes_prefix(tmp_path: Path,
     proc = run_cli('replay', str(bag), '--rrd', str(rrd), '--json', '--quiet')
     assert proc.returncode == 0, proc.stderr
     assert 'Traceback' not in proc.stderr
-    assert 'warning' in proc.stderr and 'truncated' in proc.stderr
+    assert 'warning' in proc.stderr and 'is truncated or was not finalized' in proc.stderr
+    assert 'incomplete or corrupt record' in proc.stderr
     summary = json.loads(proc.stdout)
     assert summary['truncated'] is True
     assert 0 < summary['impacts'] < 60
@@ -436,7 +437,7 @@ def test_replay_truncated_without_complete_chunk(tmp_path: Path,
     """A bag cut inside its first chunk has nothing readable: refused."""
     bag = _truncated_copy(synthetic['path'], tmp_path / 'stub', 0.05)
     _assert_refused(run_cli('replay', str(bag), '--rrd', str(tmp_path / 'o.rrd')),
-                    'truncated')
+                    'readable prefix of the truncated bag')
 
 
 def test_replay_rrd_suffix_checked(tmp_path: Path, synthetic: Dict[str, Any]) -> None:
