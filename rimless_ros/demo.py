@@ -94,7 +94,7 @@ def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; return the exit status (0 ok, 1 failure, 130 interrupted)."""
+    """Run the demo; return the exit status (0 ok or interrupted, 1 failure)."""
     changes = _validate(args)
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
     children: List[Child] = []
@@ -105,8 +105,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f'rimless demo: error: {exc}\n')
         return 1
     except KeyboardInterrupt:
-        sys.stderr.write('rimless demo: interrupted\n')
-        return 130
+        # Ctrl-C is a normal way to end the demo: children stopped, status 0.
+        sys.stderr.write('\nrimless demo: interrupted, nodes stopped\n')
+        return 0
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         stop_all(children)

@@ -266,3 +266,38 @@ def test_bad_startup_parameter_is_one_line_error(args):
     assert 'Traceback' not in err
     lines = [line for line in err.splitlines() if 'error' in line]
     assert len(lines) == 1 and next(iter(args)) in lines[0], err
+
+
+def test_analyzer_follows_atomic_change():
+    """With the analyzer running, r_bar, q_bar -> cos(new alpha), eigenvalue -> cos^2."""
+    from std_msgs.msg import Float64
+    new_alpha, new_phi = 0.4, 0.12
+    with _sim({'start_paused': True, 'real_time_factor': 20.0}) as sim, \
+            start_node('rimless_analyzer', {'use_sim_time': True}) as ana, \
+            TestNode() as t:
+        lis = Listener(t)
+        got = {k: [] for k in ('r_bar', 'q_bar', 'eigenvalue')}
+        subs = [t.node.create_subscription(
+            Float64, wire.ANALYSIS_PREFIX + k, lambda m, k=k: got[k].append(m.data), 100)
+            for k in got]
+        lis.wait_connected()
+        for sub in subs:
+            t.wait_for_publishers(sub)
+        t.spin_until(lambda: t.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1,
+                     TIMEOUT, 'the analyzer on /joint_states')
+        lis.resume()
+        lis.wait_impacts(5)
+        [result] = set_parameters(t, 'simulator', {'alpha': new_alpha, 'phi': new_phi},
+                                  atomically=True)
+        assert result.successful, result.reason
+        t.spin_until(lambda: sum(r.impact.alpha == new_alpha for r in lis.impacts) >= 20,
+                     TIMEOUT * 3, '20 impacts with the new alpha')
+        n = {k: len(v) for k, v in got.items()}
+        t.spin_until(lambda: all(len(got[k]) > n[k] for k in got), TIMEOUT,
+                     'analysis of the latest impacts')
+        assert sim.poll() is None and ana.poll() is None, sim.output() + ana.output()
+    # R_bar is exact per impact (eq. 2.14); Q_bar and the eigenvalue come from
+    # error ratios that converge to the fixed point (eqs. 4.12, 4.13).
+    assert got['r_bar'][-1] == pytest.approx(math.cos(new_alpha), rel=1e-9)
+    assert got['q_bar'][-1] == pytest.approx(math.cos(new_alpha), rel=1e-2)
+    assert got['eigenvalue'][-1] == pytest.approx(math.cos(new_alpha) ** 2, rel=1e-2)

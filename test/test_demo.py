@@ -1,0 +1,79 @@
+"""``rimless demo`` end to end: real processes, the table, no process left behind."""
+
+import json
+import math
+import os
+import signal
+import sys
+
+import pytest
+from ros_helpers import children_of, NodeProcess, pid_alive, TestNode
+
+pytestmark = pytest.mark.ros
+
+TIMEOUT = 120.0
+
+
+def _demo(*args):
+    rimless = os.path.join(os.path.dirname(sys.executable), 'rimless')
+    cmd = [rimless] if os.path.exists(rimless) else [sys.executable, '-m', 'rimless_ros.cli']
+    return NodeProcess(cmd + ['demo'] + list(args))
+
+
+def _descendants(pid):
+    out, todo = [], [pid]
+    while todo:
+        kids = children_of(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
+def test_demo_prints_table_and_leaves_nothing():
+    """--steps 20 exits 0 with the table; both children are gone."""
+    with _demo('--steps', '20') as proc:
+        code = proc.wait(TIMEOUT)
+    assert code == 0, proc.output()
+    out = proc.stdout
+    for label in ('theta_dot^-_eq', 'theta_dot^+_eq', 'T*', 'R_bar', 'Q_bar', 'eigenvalue'):
+        assert label in out, out
+    assert 'steps 1-20' in out
+    assert 'Traceback' not in proc.stderr
+
+
+def test_demo_json_follows_a_change():
+    """A --change shows up as a second segment whose eigenvalue is cos^2(new alpha)."""
+    with _demo('--steps', '30', '--change', '10:0.4:0.12', '--json') as proc:
+        code = proc.wait(TIMEOUT)
+    assert code == 0, proc.output()
+    data = json.loads(proc.stdout)
+    segs = data['segments']
+    assert [(s['alpha'], s['phi']) for s in segs] == [(math.pi / 6.0, 0.1), (0.4, 0.12)]
+    assert segs[-1]['last_step'] == 30
+    for s in segs:
+        # R_bar is measured per impact: exact up to round-off (eq. 2.14).
+        assert s['r_bar_est'] == pytest.approx(math.cos(s['alpha']), rel=1e-9)
+        assert s['eigenvalue_theory'] == pytest.approx(math.cos(s['alpha']) ** 2, rel=1e-12)
+
+
+def test_demo_sigint_midrun_stops_children():
+    """SIGINT to the demo while running: clean exit, no child process left."""
+    with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
+        from sensor_msgs.msg import JointState
+        sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
+        t.wait_for_publishers(sub, timeout=60.0)
+        kids = _descendants(proc.pid)
+        assert len(kids) >= 2, kids
+        proc.proc.send_signal(signal.SIGINT)
+        code = proc.wait(60.0)
+    assert code == 0, proc.output()
+    assert 'Traceback' not in proc.stderr, proc.output()
+    assert not [k for k in kids if pid_alive(k)]
+
+
+def test_demo_bad_input_is_one_line():
+    """Invalid parameters: one line, exit 2, nothing started."""
+    with _demo('--alpha', '2.0') as proc:
+        code = proc.wait(TIMEOUT)
+    assert code == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and 'alpha' in proc.stderr
