@@ -70,6 +70,8 @@ DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
 DEFAULT_BATCH_SIZE = 512
 HUB_PATH_POINTS_PER_STANCE = 16
 """Hub-path points kept per stance (the arc is smooth; more only costs file size)."""
+RESEND_WINDOW = 1024
+"""Samples kept after sending, to redraw them when an impact record arrives late."""
 HUB_PATH_STANCES = 64
 """Number of most recent stances whose hub arcs are drawn (bounds file growth)."""
 
@@ -84,6 +86,11 @@ DARK = (60, 60, 60)
 BROWN = (140, 100, 60)
 
 LEVELS = {'walking': 'INFO', 'at_rest': 'WARN', 'flight': 'ERROR'}
+
+ENERGY_KEYS = ('kinetic', 'potential', 'potential_linearized', 'linearized', 'nonlinear')
+"""Energies logged under ``/plots/energy/`` [J]."""
+ENERGY_ALIASES = {'energy_linearized': 'linearized', 'energy_nonlinear': 'nonlinear'}
+"""Keys of :func:`rimless_ros.analysis.energies` mapped to :data:`ENERGY_KEYS`."""
 
 
 def to_view(x: Any, z: Any) -> np.ndarray:
@@ -213,6 +220,7 @@ class RerunLogger:
         self._buf_theta_dot = np.empty(n)
         self._buf_energy: Dict[str, np.ndarray] = {}
         self._count = 0
+        self._last_time = 0.0
         self._segments: List[_Segment] = []
         self._last_sent: Optional[Dict[str, np.ndarray]] = None
         self._hub_arcs: List[np.ndarray] = []
@@ -290,7 +298,10 @@ class RerunLogger:
 
         Moves the stance foot (:func:`rimless_ros.model.next_foot`), logs the
         impact velocities, the analysis estimates next to their theory lines,
-        and text events for parameter changes, lost steps and analysis events.
+        and text events for parameter changes and backward impacts.  The
+        analysis' own ``events`` (segment start, gap = lost steps, reset) are
+        for the caller to pass to :meth:`log_event` (the pipeline does), so
+        they are not logged twice.
         """
         if self._rec is None or self.closed:
             return
@@ -319,7 +330,7 @@ class RerunLogger:
                                        model, impact.theta_plus))
         del self._segments[:-4]
         self._params = params_next
-        rec.set_time('sim_time', duration=impact.time)
+        rec.set_time('sim_time', duration=self._time_or_last(impact.time))
         rec.set_time('step', sequence=impact.step)
         if params_next.phi != params.phi or params_next.leg_length != params.leg_length:
             self._ground.append((foot_x, foot_z, params_next.phi))
@@ -371,8 +382,20 @@ class RerunLogger:
         """Log a text event at sim time ``t`` [s] on ``/events``."""
         if self._rec is None or self.closed:
             return
-        self._rec.set_time('sim_time', duration=float(t))
+        t = self._time_or_last(t)
+        self._rec.set_time('sim_time', duration=t)
         self._rec.log('events', rr.TextLog(str(text), level=level))
+
+    def _time_or_last(self, t: Any) -> float:
+        """Return ``t`` [s] if finite, else the latest sim time seen (status without time)."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            t = math.nan
+        if math.isfinite(t):
+            self._last_time = max(self._last_time, t)
+            return t
+        return self._last_time
 
     def flush(self) -> None:
         """Send the buffered joint states now."""
@@ -421,7 +444,9 @@ class RerunLogger:
             'plots/angle/theta': ('theta [rad]', BLUE),
             'plots/angle/theta_dot': ('theta_dot [rad/s]', RED),
             'plots/energy/kinetic': ('K kinetic [J] (eq. 3.005)', ORANGE),
-            'plots/energy/potential': ('P potential, linearized [J] (eq. 3.01)', GREEN),
+            'plots/energy/potential': ('P = m g l cos(theta) [J]', GREEN),
+            'plots/energy/potential_linearized': ('P linearized [J] (eq. 3.01)',
+                                                  (150, 200, 120)),
             'plots/energy/linearized': ('E(x) linearized total [J] (eq. 3.03)', BLUE),
             'plots/energy/nonlinear': ('E nonlinear total K + m g l cos(theta) [J]', VIOLET),
             'stability/gain/r_bar/theory': ('R_bar theory cos(alpha) (eq. 2.14)', GREY),
@@ -496,21 +521,24 @@ class RerunLogger:
         rec.send_columns('plots/angle/theta_dot', indexes=times,
                          columns=rr.Scalars.columns(scalars=theta_dot))
         params = [segs[i].params for i in idx] if have_segments else None
-        energies = dict(energies)
+        energies = {ENERGY_ALIASES.get(key, key): value for key, value in energies.items()}
         if params is not None:
             mass = np.array([p.mass for p in params])
             ell = np.array([p.leg_length for p in params])
             grav = np.array([p.gravity for p in params])
             kin = 0.5 * mass * ell * ell * theta_dot * theta_dot
             pmax = mass * grav * ell
-            computed = {'kinetic': kin, 'potential': pmax * (1.0 - 0.5 * theta * theta),
-                        'linearized': kin + pmax * (1.0 - 0.5 * theta * theta),
-                        'nonlinear': kin + pmax * np.cos(theta)}
+            p_lin = pmax * (1.0 - 0.5 * theta * theta)
+            p_nl = pmax * np.cos(theta)
+            computed = {'kinetic': kin, 'potential': p_nl, 'potential_linearized': p_lin,
+                        'linearized': kin + p_lin, 'nonlinear': kin + p_nl}
             for key, value in computed.items():
                 given = energies.get(key)
                 energies[key] = value if given is None else np.where(
                     np.isnan(given), value, given)
         for key, value in energies.items():
+            if key not in ENERGY_KEYS:
+                continue
             rec.send_columns(f'plots/energy/{key}', indexes=times,
                              columns=rr.Scalars.columns(scalars=value))
         omega = (np.array([p.omega for p in params]) if params is not None
@@ -520,7 +548,16 @@ class RerunLogger:
                              positions=np.stack([theta, -theta_dot / omega], axis=1)))
         if have_segments:
             self._send_wheel(t, theta, wheel, idx, times)
-        self._last_sent = {'t': t, 'theta': theta, 'wheel': wheel}
+        # Keep the most recent samples, to re-send their wheel if an impact arrives late.
+        last = self._last_sent
+        window = RESEND_WINDOW
+        if last is None:
+            self._last_sent = {'t': t[-window:], 'theta': theta[-window:],
+                               'wheel': wheel[-window:]}
+        else:
+            self._last_sent = {key: np.concatenate([last[key], new])[-window:]
+                               for key, new in (('t', t), ('theta', theta), ('wheel', wheel))}
+        self._last_time = max(self._last_time, float(t[-1]))
 
     def _send_wheel(self, t: np.ndarray, theta: np.ndarray, wheel: np.ndarray,
                     idx: np.ndarray, times: list) -> None:
@@ -625,13 +662,8 @@ class RerunLogger:
             err = getattr(a, f'step_error_{side}', None)
             if err is not None and math.isfinite(err) and err != 0.0:
                 rec.log(f'stability/step_error/{side}', rr.Scalars(math.log10(abs(err))))
-        gap = getattr(a, 'gap', None)
-        if gap:
-            self.log_event(impact.time, f'step {impact.step}: {int(gap)} step(s) lost '
-                           '(gap in the impact sequence)', 'WARN')
-        for text in getattr(a, 'events', None) or ():
-            self.log_event(impact.time, f'step {impact.step}: {text}', 'INFO')
-        rec.set_time('step', sequence=impact.step)
+        # analysis.events (segment starts, gaps = lost steps, resets) are logged
+        # by the caller through log_event (rimless_ros.pipeline), not twice here.
 
 
 _README = """# rimless_ros live recording
@@ -728,7 +760,8 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
                            contents=['/plots/energy/linearized', '/plots/energy/nonlinear'],
                            axis_y=axis('energy_total'), plot_legend=legend('RightBottom')),
         rrb.TimeSeriesView(origin='/plots/energy', name='K, P [J]',
-                           contents=['/plots/energy/kinetic', '/plots/energy/potential'],
+                           contents=['/plots/energy/kinetic', '/plots/energy/potential',
+                                     '/plots/energy/potential_linearized'],
                            axis_y=axis('energy_parts'), plot_legend=legend('RightBottom')),
         rrb.TimeSeriesView(origin='/stability/step_error',
                            name='log10 |step errors| (Fig. 5)', axis_y=axis('step_error'),

@@ -1,0 +1,321 @@
+"""
+Tests of rimless_ros.rerun_log: a simulated walk logged to .rrd and read back.
+
+The recording is checked against closed forms: the logged linearized energy
+E(x) (eq. 3.03) is constant within each linear stance, the R_bar estimate is
+cos(alpha) (eq. 2.14), the feet advance by 2 l sin(alpha/2) along the slope,
+and the hub is foot + l (sin(theta), cos(theta)).
+"""
+
+import math
+import os
+import select
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from rimless_ros import model, theory
+from rimless_ros.params import WheelParams
+from rimless_ros.pipeline import AnalysisPipeline
+from rimless_ros.rerun_log import RerunLogger, spoke_count
+from rimless_ros.ros_messages import ImpactRecord
+
+sys.path.insert(0, os.path.dirname(__file__))
+from rrd_reader import positions, read_rrd, text_log, verify  # noqa: E402
+
+ALPHA = math.pi / 6.0
+PHI = 0.1
+RATE = 200.0
+STEPS = 25
+RUN_ID = 12345
+
+
+def feed(logger, result, rate=RATE, late_impacts=False):
+    """Feed a SimulationResult through the analysis pipeline into ``logger`` in time order."""
+    pipe = AnalysisPipeline(sink=logger)
+    p = result.params
+    pipe.on_status({'status': 'walking', 'reason': 'walking', 'alpha': repr(p.alpha),
+                    'phi': repr(p.phi), 'mass': repr(p.mass),
+                    'leg_length': repr(p.leg_length), 'gravity': repr(p.gravity),
+                    'model': result.model, 'run_id': str(RUN_ID), 'step': '0',
+                    'time': '0.0'})
+    samples = result.sample(rate)
+    impacts = list(result.impacts)
+    wheel = samples['theta'] + np.array(
+        [result.stances[k].wheel_offset for k in samples['stance']])
+    j = 0
+    lag = 3 if late_impacts else 0
+    for k, t in enumerate(samples['time']):
+        # With late_impacts, an impact record arrives `lag` samples after its time.
+        limit = samples['time'][k - lag] if k >= lag else -1.0
+        while j < len(impacts) and impacts[j].time <= limit:
+            pipe.on_impact(ImpactRecord(impacts[j], p.mass, p.leg_length, p.gravity,
+                                        result.model, RUN_ID))
+            j += 1
+        pipe.on_joint_state(float(t), float(samples['theta'][k]), float(wheel[k]),
+                            float(samples['theta_dot'][k]))
+    for impact in impacts[j:]:
+        pipe.on_impact(ImpactRecord(impact, p.mass, p.leg_length, p.gravity, result.model,
+                                    RUN_ID))
+    pipe.on_status({'status': result.status, 'reason': result.reason, 'run_id': str(RUN_ID)})
+    pipe.close()
+    return samples
+
+
+@pytest.fixture(scope='module')
+def linear_run(tmp_path_factory):
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    result = model.simulate(params, 'linear', STEPS)
+    path = str(tmp_path_factory.mktemp('rrd') / 'linear.rrd')
+    logger = RerunLogger('file', path, batch_size=64)
+    samples = feed(logger, result)
+    return params, result, samples, path, read_rrd(path)
+
+
+def test_file_verifies(linear_run):
+    proc = verify(linear_run[3])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_entities_and_blueprint(linear_run):
+    rrd = linear_run[4]
+    expected = ['/world/ground', '/world/wheel/spokes', '/world/wheel/stance_leg',
+                '/world/wheel/hub', '/world/wheel/foot', '/world/hub_path',
+                '/world/wheel/marker_spoke', '/phase/trajectory', '/plots/angle/theta',
+                '/plots/angle/theta_dot', '/plots/energy/kinetic', '/plots/energy/potential',
+                '/plots/energy/linearized', '/plots/energy/nonlinear',
+                '/stability/step_error/minus', '/stability/step_error/plus',
+                '/stability/gain/r_bar/estimate', '/stability/gain/r_bar/theory',
+                '/stability/gain/q_bar/estimate', '/stability/gain/eigenvalue/estimate',
+                '/stability/gain/eigenvalue/theory', '/stability/period/measured',
+                '/stability/period/theory', '/events']
+    missing = [e for e in expected if e not in rrd.entities]
+    assert not missing
+    assert rrd.blueprints >= 1
+    assert {'sim_time', 'step'} <= rrd.timelines['/plots/angle/theta']
+    assert {'sim_time', 'step'} <= rrd.timelines['/stability/gain/r_bar/estimate']
+
+
+def test_series_values_match_simulation(linear_run):
+    _, _, samples, _, rrd = linear_run
+    t, theta = rrd.scalars('/plots/angle/theta')
+    np.testing.assert_allclose(t, samples['time'], atol=1e-9)
+    np.testing.assert_allclose(theta, samples['theta'], rtol=0, atol=1e-15)
+    _, theta_dot = rrd.scalars('/plots/angle/theta_dot')
+    np.testing.assert_allclose(theta_dot, samples['theta_dot'], rtol=0, atol=1e-15)
+
+
+def test_linearized_energy_flat_in_stance_and_jumps_at_impacts(linear_run):
+    params, result, samples, _, rrd = linear_run
+    _, energy = rrd.scalars('/plots/energy/linearized')
+    stance = samples['stance']
+    means = []
+    for k in np.unique(stance):
+        e = energy[stance == k]
+        # Eq. (3.05)-(3.06): dE/dt = x^T W0 A x = 0 in a linear stance (round-off only).
+        assert np.ptp(e) <= 1e-12 * params.p_max
+        means.append(e.mean())
+    # At an impact K drops by (1 - cos^2 alpha) K^- (eq. 2.10) and the stance angle
+    # jumps from theta^- to theta^+ about the new foot: P (eq. 3.01) rises by
+    # m g l (theta^-^2 - theta^+^2) / 2 = m g l alpha phi.
+    k_plus = theory.kinetic_energy(params, result.column('theta_dot_plus'))
+    k_minus = theory.kinetic_energy(params, result.column('theta_dot_minus'))
+    jump = k_plus - k_minus + params.p_max * ALPHA * PHI
+    np.testing.assert_allclose(np.diff(means), jump[:len(means) - 1], rtol=1e-9)
+    assert np.all(np.diff(means) < 0.0)
+
+
+def test_r_bar_estimate_reaches_cos_alpha(linear_run):
+    rrd = linear_run[4]
+    _, r_est = rrd.scalars('/stability/gain/r_bar/estimate')
+    _, r_theory = rrd.scalars('/stability/gain/r_bar/theory')
+    _, eig = rrd.scalars('/stability/gain/eigenvalue/estimate')
+    assert len(r_est) >= STEPS // 2
+    np.testing.assert_allclose(r_est[-5:], math.cos(ALPHA), rtol=1e-6)
+    np.testing.assert_allclose(r_theory, math.cos(ALPHA), rtol=1e-15)
+    np.testing.assert_allclose(eig[-5:], math.cos(ALPHA) ** 2, rtol=1e-6)
+
+
+def test_step_errors_fall_at_cos_alpha(linear_run):
+    rrd = linear_run[4]
+    steps, log_err = rrd.scalars('/stability/step_error/minus', timeline='step')
+    good = np.isfinite(log_err)
+    # Eq. (2.09): Delta theta_dot^-_{i+1} = cos^2(alpha) Delta theta_dot^-_i to first
+    # order in the error (the start is 1.5x the steady rate: use the last steps).
+    slope = np.polyfit(steps[good][-8:], log_err[good][-8:], 1)[0]
+    assert slope == pytest.approx(2.0 * math.log10(math.cos(ALPHA)), rel=1e-3)
+
+
+def test_wheel_geometry_on_the_slope(linear_run):
+    params, result, samples, _, rrd = linear_run
+    ell = params.leg_length
+    times, feet = rrd.latest('/world/wheel/foot', 'Points2D:positions')
+    feet = positions(feet)
+    _, hubs = rrd.latest('/world/wheel/hub', 'Points2D:positions')
+    hubs = positions(hubs)
+    np.testing.assert_allclose(times, samples['time'], atol=1e-9)
+    # Foot of stance k: initial foot + k * 2 l sin(alpha/2) along the slope.
+    x0, z0 = model.initial_foot(params)
+    k = samples['stance']
+    stride = 2.0 * ell * math.sin(ALPHA / 2.0)
+    foot_x = x0 + k * stride * math.cos(PHI)
+    foot_z = z0 - k * stride * math.sin(PHI)
+    # Rerun stores 2D positions as float32: compare to ~1e-7 relative.
+    tol = {'rtol': 0, 'atol': 4e-7 * (1.0 + np.max(np.abs(feet)))}
+    np.testing.assert_allclose(feet[:, 0], foot_x, **tol)
+    np.testing.assert_allclose(-feet[:, 1], foot_z, **tol)
+    np.testing.assert_allclose(hubs[:, 0], foot_x + ell * np.sin(samples['theta']), **tol)
+    np.testing.assert_allclose(-hubs[:, 1], foot_z + ell * np.cos(samples['theta']), **tol)
+    # The stance foot is on the ground line through the initial foot at slope phi.
+    _, ground = rrd.latest('/world/ground', 'LineStrips2D:strips')
+    line = np.array(ground[-1][0])
+    direction = line[-1] - line[0]
+    normal = np.array([-direction[1], direction[0]]) / np.hypot(*direction)
+    assert np.max(np.abs((feet - line[0]) @ normal)) < tol['atol']
+    _, spokes = rrd.latest('/world/wheel/spokes', 'LineStrips2D:strips')
+    assert len(spokes[0]) == spoke_count(ALPHA) == 12
+
+
+def test_events_logged(linear_run):
+    texts = text_log(linear_run[4])
+    assert any(t.startswith('status: walking') for t in texts)
+
+
+def test_late_impact_resends_the_wheel(tmp_path):
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    result = model.simulate(params, 'linear', 6)
+    path = str(tmp_path / 'late.rrd')
+    samples = feed(RerunLogger('file', path, batch_size=2), result, late_impacts=True)
+    rrd = read_rrd(path)
+    _, hubs = rrd.latest('/world/wheel/hub', 'Points2D:positions')
+    hubs = positions(hubs)
+    # The hub never jumps, although samples past each impact were sent before it.
+    step = np.hypot(*np.diff(hubs, axis=0).T)
+    v_max = np.max(np.abs(samples['theta_dot'])) * params.leg_length
+    assert np.max(step) <= 1.01 * v_max / RATE
+
+
+def test_parameter_change_event_and_ground_vertex(tmp_path):
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    sim = model.HybridSimulator(params, 'nonlinear')
+    path = str(tmp_path / 'change.rrd')
+    logger = RerunLogger('file', path, params=params)
+    impacts = [sim.step(), None]
+    sim.request_params(params.replace(phi=0.15))
+    impacts[1] = sim.step()
+    for impact in impacts:
+        logger.log_impact(ImpactRecord(impact, 1.0, 1.0, 9.81, 'nonlinear', 1), None)
+    logger.close()
+    rrd = read_rrd(path)
+    assert any('phi 0.1 -> 0.15' in t for t in text_log(rrd))
+    _, ground = rrd.latest('/world/ground', 'LineStrips2D:strips')
+    assert len(ground[-1][0]) == 4  # uphill end, first foot, foot where phi changed, end
+
+
+def test_bad_mode_and_targets(tmp_path):
+    with pytest.raises(ValueError, match='mode'):
+        RerunLogger('disk', str(tmp_path / 'x.rrd'))
+    with pytest.raises(ValueError, match='.rrd'):
+        RerunLogger('file', str(tmp_path / 'x.txt'))
+    with pytest.raises(ValueError, match='does not exist'):
+        RerunLogger('file', str(tmp_path / 'no' / 'x.rrd'))
+    with pytest.raises(ValueError, match='rerun\\+http'):
+        RerunLogger('grpc', 'http://127.0.0.1:9876')
+    with pytest.raises(ValueError, match='batch_size'):
+        RerunLogger('file', str(tmp_path / 'x.rrd'), batch_size=0)
+    assert not (tmp_path / 'x.rrd').exists()
+
+
+def test_off_mode_is_a_no_op(tmp_path):
+    logger = RerunLogger('off')
+    logger.log_joint_states(0.0, 0.1, 0.1, 1.0)
+    logger.log_event(0.0, 'x')
+    logger.close()
+    logger.close()
+    assert logger.recording is None
+
+
+def test_close_is_idempotent_and_array_input(tmp_path):
+    path = str(tmp_path / 'arr.rrd')
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    logger = RerunLogger('file', path, params=params, batch_size=8)
+    t = np.linspace(0.0, 0.1, 50)
+    logger.log_joint_states(t, params.theta_plus + t, params.theta_plus + t, np.ones_like(t))
+    logger.close()
+    logger.close()
+    logger.log_joint_states(1.0, 0.0, 0.0, 0.0)  # after close: ignored
+    assert verify(path).returncode == 0
+    times, theta = read_rrd(path).scalars('/plots/angle/theta')
+    np.testing.assert_allclose(theta, params.theta_plus + t, atol=1e-15)
+
+
+SCRIPT = textwrap.dedent("""
+    import math, signal, sys
+    from rimless_ros.params import WheelParams
+    from rimless_ros.rerun_log import RerunLogger
+    mode, path = sys.argv[1], sys.argv[2]
+    if mode != 'default':
+        # SIGTERM -> SystemExit, so that finally blocks and atexit hooks run.
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(0))
+    p = WheelParams(alpha=math.pi / 6, phi=0.1)
+    logger = RerunLogger('file', path, params=p, batch_size=16)
+    k = 0
+    try:
+        while True:
+            t = k * 1e-3
+            logger.log_joint_states(t, 0.1 * math.sin(t), t, 1.0)
+            k += 1
+            if k == 64:
+                print('ready', flush=True)
+    finally:
+        if mode == 'finally':
+            logger.close()
+""")
+
+
+@pytest.mark.parametrize('sig, mode', [(signal.SIGINT, 'atexit'), (signal.SIGTERM, 'atexit'),
+                                       (signal.SIGTERM, 'finally'),
+                                       (signal.SIGINT, 'finally')])
+def test_signal_leaves_a_verified_file(tmp_path, sig, mode):
+    script = tmp_path / 'writer.py'
+    script.write_text(SCRIPT)
+    path = tmp_path / 'signal.rrd'
+    proc = subprocess.Popen([sys.executable, str(script), mode, str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
+        assert ready and proc.stdout.readline().strip() == 'ready'
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    check = verify(str(path))
+    assert check.returncode == 0, check.stdout + check.stderr
+    _, theta = read_rrd(str(path)).scalars('/plots/angle/theta')
+    assert len(theta) >= 64
+
+
+@pytest.mark.slow
+def test_headless_screenshot_not_blank(linear_run, tmp_path):
+    from PIL import Image
+
+    from rimless_ros.figures import screenshot, ScreenshotError
+    if shutil.which('unshare') is None:
+        pytest.skip('unshare(1) is not installed')
+    probe = subprocess.run(['unshare', '-n', 'true'], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip('`unshare -n` is not permitted here: ' + probe.stderr.decode().strip())
+    png = tmp_path / 'shot.png'
+    try:
+        screenshot(linear_run[3], str(png), size='1200x800')
+    except ScreenshotError as exc:
+        pytest.fail(str(exc))
+    pixels = np.asarray(Image.open(png).convert('L'), dtype=float)
+    assert pixels.shape[0] >= 400 and pixels.std() > 10.0
