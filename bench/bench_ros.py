@@ -1,0 +1,270 @@
+"""
+ROS benchmark of the simulator -> analyzer pipeline (a script, not a test).
+
+1. Throughput at max speed (real_time_factor 0): /joint_states samples the
+   analyzer processed per second (counted on its per-sample output
+   /rimless/analysis/energy_kinetic), next to a raw rclpy JointState
+   publisher -> subscriber pair (separate processes) measured in the same
+   run; the ratio, and the impacts the analyzer lost (must be 0).
+2. Real time (publish_rate 200 Hz, real_time_factor 1): CPU share of each
+   node (/proc/<pid>/stat utime + stime over wall time) and the jitter of the
+   stamps (receive wall time minus sim-time stamp, offset removed).
+
+Run: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_ros.py
+"""
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+from rimless_ros import ros_messages as wire
+from rimless_ros.process import Child, node_command, ros_param_args, stop_all
+
+DURATION = 8.0
+TIMEOUT = 30.0
+
+
+def _clk_tck():
+    return os.sysconf(os.sysconf_names['SC_CLK_TCK'])
+
+
+def cpu_seconds(pid):
+    """Return utime + stime [s] of ``pid`` from /proc/<pid>/stat."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _clk_tck()
+
+
+# -- raw pair (sub-modes of this script) -----------------------------------
+
+def raw_publisher(duration):
+    """Publish JointState in a tight loop for ``duration`` s once matched."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('raw_pub')
+    from rimless_ros.simulator_node import qos_profiles
+    pub = node.create_publisher(JointState, '/raw_joint_states', qos_profiles()['joint_states'])
+    deadline = time.monotonic() + TIMEOUT
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    end = time.monotonic() + duration
+    k = 0
+    while time.monotonic() < end:
+        pub.publish(wire.build_joint_state(k / 100.0, 0.1, 0.2, 0.3))
+        k += 1
+    print(json.dumps({'sent': k}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def raw_subscriber(duration):
+    """Count /raw_joint_states for ``duration`` s after the first message."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('raw_sub')
+    count = [0, None]
+
+    def on_msg(msg):
+        count[0] += 1
+        if count[1] is None:
+            count[1] = time.monotonic()
+    node.create_subscription(JointState, '/raw_joint_states', on_msg, 10)
+    deadline = time.monotonic() + TIMEOUT
+    while (count[1] is None or time.monotonic() < count[1] + duration) and (
+            time.monotonic() < deadline + duration):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(json.dumps({'received': count[0], 'rate': count[0] / duration}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _self_cmd(mode, duration):
+    return [sys.executable, os.path.abspath(__file__), mode, '--duration', str(duration)]
+
+
+def measure_raw(duration):
+    sub = Child('raw_sub', _self_cmd('--raw-sub', duration))
+    pub = Child('raw_pub', _self_cmd('--raw-pub', duration))
+    try:
+        sub.proc.wait(timeout=TIMEOUT + 2 * duration)
+        pub.proc.wait(timeout=TIMEOUT)
+        sub._out.seek(0)
+        return json.loads(sub._out.read().decode().strip().splitlines()[-1])
+    finally:
+        stop_all([sub, pub])
+
+
+# -- the pipeline ----------------------------------------------------------
+
+class Bench:
+    """A client node for the pipeline measurements."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        rclpy.init()
+        self.rclpy = rclpy
+        self.node = rclpy.create_node('rimless_bench')
+        self.ex = SingleThreadedExecutor()
+        self.ex.add_node(self.node)
+
+    def spin_until(self, pred, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'timed out waiting for {what}')
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def call(self, client, request):
+        self.spin_until(client.service_is_ready, TIMEOUT, client.srv_name)
+        fut = client.call_async(request)
+        self.spin_until(fut.done, TIMEOUT, client.srv_name)
+        return fut.result()
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def start_pipeline(sim_params):
+    sim = Child('rimless_simulator', node_command('rimless_simulator',
+                                                  'rimless_ros.simulator_node')
+                + ros_param_args(dict(sim_params, start_paused=True)))
+    ana = Child('rimless_analyzer', node_command('rimless_analyzer', 'rimless_ros.analyzer_node')
+                + ros_param_args({'use_sim_time': True}))
+    return sim, ana
+
+
+def measure_pipeline_max(b, duration, burst):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from std_msgs.msg import Float64
+    from std_srvs.srv import SetBool, Trigger
+    sim, ana = start_pipeline({'real_time_factor': 0.0, 'burst_limit': burst})
+    try:
+        got = {'n': 0, 'status': None}
+        sub = b.node.create_subscription(
+            Float64, wire.ANALYSIS_PREFIX + 'energy_kinetic',
+            lambda m: got.__setitem__('n', got['n'] + 1), 100)
+        from rimless_ros.simulator_node import qos_profiles
+        st = b.node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
+                                        lambda m: got.__setitem__('status', wire.parse_status(m)),
+                                        qos_profiles()['status'])
+        b.spin_until(lambda: sub.get_publisher_count() >= 1 and st.get_publisher_count() >= 1
+                     and b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1,
+                     TIMEOUT, 'pipeline')
+        pause = b.node.create_client(SetBool, '/simulator/pause')
+        summary = b.node.create_client(Trigger, '/analyzer/summary')
+        b.call(pause, SetBool.Request(data=False))
+        t0 = time.monotonic()
+        c0 = {p.name: cpu_seconds(p.pid) for p in (sim, ana)}
+        b.spin_until(lambda: time.monotonic() > t0 + duration, duration + 5, 'run')
+        n_recv = got['n']
+        wall = time.monotonic() - t0
+        cpu = {k: (cpu_seconds(p.pid) - c0[k]) / wall for k, p in
+               (('rimless_simulator', sim), ('rimless_analyzer', ana))}
+        b.call(pause, SetBool.Request(data=True))
+        b.spin_until(lambda: got['status'] and got['status']['paused'] == 'True', TIMEOUT,
+                     'paused')
+        steps = int(got['status']['step'])
+        sim_time = float(got['status']['time'])
+        # Wait for the analyzer to drain, then compare its impacts with the simulator's.
+        analysed = 0
+        deadline = time.monotonic() + TIMEOUT
+        while time.monotonic() < deadline:
+            segs = json.loads(b.call(summary, Trigger.Request()).message or '[]')
+            analysed = sum(s['impacts'] for s in segs)
+            gaps = sum(s.get('gap_before') or 0 for s in segs)
+            if analysed >= steps:
+                break
+            poll_end = time.monotonic() + 0.2
+            b.spin_until(lambda: time.monotonic() > poll_end, 1.0, 'poll')
+        published = round(sim_time * 100.0) + 1
+        b.node.destroy_subscription(sub)
+        b.node.destroy_subscription(st)
+        return {'received_rate': n_recv / wall, 'published': published,
+                'published_rate': published / wall, 'steps': steps, 'analysed': analysed,
+                'lost': steps - analysed, 'gaps': gaps, 'cpu': cpu}
+    finally:
+        stop_all([sim, ana])
+
+
+def measure_real_time(b, duration):
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+    sim, ana = start_pipeline({'real_time_factor': 1.0, 'publish_rate': 200.0})
+    try:
+        lags = []
+        sub = b.node.create_subscription(
+            JointState, wire.TOPIC_JOINT_STATES,
+            lambda m: lags.append(time.monotonic() - wire.stamp_to_seconds(m.header.stamp)), 100)
+        b.spin_until(lambda: sub.get_publisher_count() >= 1
+                     and b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 2,
+                     TIMEOUT, 'pipeline')
+        pause = b.node.create_client(SetBool, '/simulator/pause')
+        b.call(pause, SetBool.Request(data=False))
+        b.spin_until(lambda: len(lags) > 10, TIMEOUT, 'first samples')
+        t0 = time.monotonic()
+        c0 = {p.name: cpu_seconds(p.pid) for p in (sim, ana)}
+        b.spin_until(lambda: time.monotonic() > t0 + duration, duration + 5, 'run')
+        wall = time.monotonic() - t0
+        cpu = {p.name: (cpu_seconds(p.pid) - c0[p.name]) / wall for p in (sim, ana)}
+        rel = lags[10:]
+        base = statistics.median(rel)
+        dev = sorted(abs(x - base) * 1e3 for x in rel)
+        b.node.destroy_subscription(sub)
+        return {'samples': len(rel), 'rate': len(rel) / wall, 'cpu': cpu,
+                'jitter_std_ms': statistics.pstdev(rel) * 1e3,
+                'jitter_p99_ms': dev[int(0.99 * (len(dev) - 1))], 'jitter_max_ms': dev[-1],
+                'drift_ms': (statistics.median(rel[-50:]) - statistics.median(rel[:50])) * 1e3}
+    finally:
+        stop_all([sim, ana])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--raw-pub', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--raw-sub', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--duration', type=float, default=DURATION)
+    parser.add_argument('--burst', type=int, action='append', default=None,
+                        help='burst_limit values to measure (5)')
+    args = parser.parse_args()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if args.raw_pub:
+        return raw_publisher(args.duration)
+    if args.raw_sub:
+        return raw_subscriber(args.duration)
+    raw = measure_raw(args.duration)
+    b = Bench()
+    try:
+        rows = [(burst, measure_pipeline_max(b, args.duration, burst))
+                for burst in (args.burst or [5])]
+        rt = measure_real_time(b, args.duration)
+    finally:
+        b.close()
+    print(f'raw rclpy JointState pub -> sub: {raw["rate"]:.0f} msg/s received')
+    print('| burst_limit | sim published [msg/s] | analyzer processed [msg/s] | ratio to raw '
+          '| impacts | lost | sim CPU | analyzer CPU |')
+    print('|---|---|---|---|---|---|---|---|')
+    for burst, r in rows:
+        print(f'| {burst} | {r["published_rate"]:.0f} | {r["received_rate"]:.0f} | '
+              f'{r["received_rate"] / raw["rate"]:.2f} | {r["steps"]} | {r["lost"]} '
+              f'(gaps {r["gaps"]}) | {r["cpu"]["rimless_simulator"]:.0%} | '
+              f'{r["cpu"]["rimless_analyzer"]:.0%} |')
+    print()
+    print('real time (publish_rate 200 Hz, real_time_factor 1):')
+    print('| samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
+          'jitter max [ms] | drift over run [ms] |')
+    print('|---|---|---|---|---|---|---|')
+    print(f'| {rt["rate"]:.1f} | {rt["cpu"]["rimless_simulator"]:.1%} | '
+          f'{rt["cpu"]["rimless_analyzer"]:.1%} | {rt["jitter_std_ms"]:.3f} | '
+          f'{rt["jitter_p99_ms"]:.3f} | {rt["jitter_max_ms"]:.3f} | {rt["drift_ms"]:.2f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
