@@ -170,6 +170,9 @@ class NodeProcess:
                  cwd: Optional[str] = None) -> None:
         """Start ``command`` with :func:`ros_env` (plus ``env``)."""
         self.command = list(command)
+        # Shared-memory files that existed before: not this process's leftovers
+        # (Fast DDS port segments persist and are reused by later participants).
+        self.shm_before = shm_files()
         self._out = tempfile.TemporaryFile(mode='w+b')
         self._err = tempfile.TemporaryFile(mode='w+b')
         self.proc = subprocess.Popen(self.command, env=ros_env(env), cwd=cwd,
@@ -234,10 +237,11 @@ class NodeProcess:
         Return the /dev/shm files the (exited) process used that still exist unused.
 
         A file counts as left over if the process had it mapped or open while
-        running, it still exists, and no other live process uses it (Fast DDS
-        port segments are shared by every participant on the host).
+        running, it did not exist before the process started, it still exists,
+        and no other live process uses it (Fast DDS port segments are shared
+        by every participant on the host).
         """
-        still = {p for p in self.shm_seen if os.path.exists(p)}
+        still = {p for p in self.shm_seen - self.shm_before if os.path.exists(p)}
         if not still:
             return set()
         return still - shm_in_use()
