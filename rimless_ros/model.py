@@ -481,7 +481,10 @@ class HybridSimulator:
         v1_sq = st.theta_dot_end * st.theta_dot_end
         s_eq = rise / (1.0 - eps)
         k = np.arange(n, dtype=float)
-        v_minus = np.sqrt(s_eq + eps ** k * (v1_sq - s_eq))
+        # On uphill slopes (Delta E < 0) the rates die out: a negative square
+        # is NaN, which fails the regularity tests below and ends the batch.
+        with np.errstate(invalid='ignore'):
+            v_minus = np.sqrt(s_eq + eps ** k * (v1_sq - s_eq))
         v_minus[0] = st.theta_dot_end
         v_plus_after = cos_a * v_minus
         v_plus_before = np.concatenate(([st.theta_dot0], v_plus_after[:-1]))
