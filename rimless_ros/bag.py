@@ -342,6 +342,7 @@ class BagReader:
         self._reader: Any = None
         self._fallback: Optional[Path] = None
         self._schema_names: Dict[int, str] = {}
+        self._link: Optional[Path] = None
         self.contents = BagContents(path=str(path), storage=storage, topics={},
                                     message_count=-1)
         self._open(target, storage)
@@ -354,6 +355,8 @@ class BagReader:
         errors = (AnyReaderError, ReaderError, SerdeError, TypesysError, OSError, ValueError,
                   KeyError, TypeError, AssertionError, IndexError, UnicodeDecodeError)
         opened = _bare_path(target, storage) if storage in ('mcap', 'sqlite3') else target
+        if opened != target:
+            self._link = opened
         try:
             reader = AnyReader([opened], default_typestore=default_typestore())
             reader.open()
@@ -364,6 +367,7 @@ class BagReader:
                     mcap_file):
                 self._open_truncated(mcap_file, reason)
                 return
+            self.close()
             raise BagError(f'cannot read bag {str(self.path)!r}: {reason}') from None
         self._reader = reader
         topics: Dict[str, Tuple[str, int]] = {}
@@ -413,6 +417,14 @@ class BagReader:
             except Exception:  # noqa: B902 - closing must not mask the real outcome
                 pass
             self._reader = None
+        if self._link is not None:
+            # The suffix-giving symlink of a bare file (see _bare_path) and its directory.
+            try:
+                self._link.unlink()
+                self._link.parent.rmdir()
+            except OSError:
+                pass
+            self._link = None
 
     def total(self, topics: Sequence[str]) -> int:
         """Messages on ``topics`` per the metadata (-1 when unknown)."""
