@@ -1,0 +1,633 @@
+"""
+The paper's figures as one Rerun recording: ``rimless figures --rrd paper.rrd [--png DIR]``.
+
+Figures of Asano's paper, nonlinear and linearized model next to each
+other, for the paper's example phi = 0.10 rad:
+
+* Fig. 2 (``/fig2``): CoM paths (x_c, z_c) = (l sin(theta), l cos(theta)) and
+  (x_bar_c, z_bar_c) of sec. III-C (:func:`rimless_ros.theory.com_path`);
+* Fig. 3 (``/fig3``): steady gaits in the phase plane (theta, theta_dot);
+* Fig. 4 (``/fig4/{linear,nonlinear}``): E(x) (eq. 3.03) over time, from the
+  impact posture with a high angular velocity: flat in stance, jumping at
+  impacts (and the nonlinear model's own total energy K + m g l cos(theta));
+* Fig. 5 (``/fig5``): |Delta theta_dot^-_i|, |Delta theta_dot^+_i| against the
+  step number on a log scale (both fall by cos(alpha) per phase);
+* Fig. 6 (``/fig6``): T*(alpha, phi) (eqs. 6.01-6.02) over phi_min < phi < 1,
+  0 < alpha < pi/2 as a 3D surface coloured by value, with the red curve
+  T*(alpha, phi_min + 1e-4);
+* Fig. 7 (``/fig7``): the same as a 2D map with a colour bar;
+* new (``/forming``): the forming condition of walking, phi_min(alpha) <
+  phi < phi_max(alpha) (nonlinear phi_min and the lift-off bound phi_max of
+  :mod:`rimless_ros.theory`), with the exact nonlinear steady period on it.
+
+alpha is not stated in the paper.  The default alpha = pi/6 (a 12-spoke
+wheel) is consistent with its text: both models walk at phi = 0.10
+(phi_min = 0.0188 < 0.10 < phi_max = 0.216), the linearization is inside its
+effective range alpha/2 + phi = 0.36 <= 1 (eq. 3.05), the error ratio cos(alpha)
+= 0.866 gives the slow, clearly geometric decay of Fig. 5 over tens of steps,
+and T* = 0.296 s matches "less than 1.5 s" of sec. VI.
+
+Plots that Rerun's time-series view cannot draw (x-y curves, a log axis in
+Fig. 5) are 2D views with drawn axes, ticks and labels.  Trajectories come
+from the exact hybrid model (:func:`rimless_ros.model.simulate` and
+``SimulationResult.sample``); maps from the vectorized
+:func:`rimless_ros.theory.sweep`.  ``--png DIR`` writes one screenshot per
+figure (and ``all.png``) with the bundled viewer in headless mode, run under
+``unshare -n`` (no network) and bound to 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from rimless_ros import model as hybrid
+from rimless_ros import theory
+from rimless_ros.params import ParameterError, WheelParams
+from rimless_ros.rerun_log import BLUE, DARK, GREY, ORANGE, RED, VIOLET
+
+EPSILON = 1e-4
+"""phi_min + EPSILON is the lower edge of the T* domain (sec. VI, Fig. 6)."""
+
+FIGURES = ('fig2', 'fig3', 'fig4', 'fig5', 'fig6', 'fig7', 'forming')
+TITLES = {
+    'fig2': 'Fig. 2: CoM paths, nonlinear (x_c, z_c) vs linearized (x_bar_c, z_bar_c)',
+    'fig3': 'Fig. 3: steady gaits in the phase plane (theta, theta_dot)',
+    'fig4': 'Fig. 4: total energy from a fast start (flat in stance, jumps at impacts)',
+    'fig5': 'Fig. 5: |Delta theta_dot^-|, |Delta theta_dot^+| vs step (log scale)',
+    'fig6': 'Fig. 6: T*(alpha, phi) [s], red: T*(alpha, phi_min + 1e-4)',
+    'fig7': 'Fig. 7: T*(alpha, phi) [s] in the alpha-phi plane',
+    'forming': 'forming condition phi_min(alpha) < phi < phi_max(alpha), nonlinear period [s]',
+}
+LINEAR_COLOR = RED
+NONLINEAR_COLOR = BLUE
+
+# Colour map anchors (perceptually ordered, viridis-like), value 0..1 -> RGB.
+_CMAP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98],
+                  [253, 231, 37]], dtype=float)
+
+
+class ScreenshotError(RuntimeError):
+    """The headless viewer could not take a screenshot (one-line message)."""
+
+
+def colormap(value: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Map values to RGB uint8 (viridis-like) on [lo, hi]; NaN -> light grey."""
+    v = np.asarray(value, dtype=float)
+    s = np.clip((v - lo) / (hi - lo), 0.0, 1.0)
+    pos = s * (len(_CMAP) - 1)
+    k = np.clip(np.floor(np.nan_to_num(pos)).astype(int), 0, len(_CMAP) - 2)
+    frac = np.nan_to_num(pos) - k
+    rgb = _CMAP[k] * (1.0 - frac)[..., None] + _CMAP[k + 1] * frac[..., None]
+    rgb[~np.isfinite(v)] = (235, 235, 235)
+    return rgb.astype(np.uint8)
+
+
+def nice_ticks(lo: float, hi: float, count: int = 5) -> np.ndarray:
+    """Return round tick values in [lo, hi] (1, 2, 5 x 10^k spacing)."""
+    span = hi - lo
+    raw = span / max(count, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = min((m * mag for m in (1.0, 2.0, 5.0, 10.0) if m * mag >= raw), default=raw)
+    first = math.ceil(lo / step - 1e-9) * step
+    ticks = np.arange(first, hi + 1e-9 * span, step)
+    return np.round(ticks, 12)
+
+
+class Plot2D:
+    """
+    An x-y plot in a Rerun 2D view: data coordinates mapped into a fixed box.
+
+    Rerun's 2D views have y pointing down and no axes; this maps data (x, y)
+    into [0, width] x [0, height] with y up, and draws the frame, ticks,
+    tick labels and axis titles as entities under ``path``.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, path: str, x_range: Tuple[float, float],
+                 y_range: Tuple[float, float], x_label: str, y_label: str,
+                 width: float = 1.6, height: float = 1.0, log_y: bool = False) -> None:
+        """Create the plot and log its axes (static)."""
+        self.rec = rec
+        self.path = path.rstrip('/')
+        self.x_range = x_range
+        self.y_range = y_range
+        self.width = width
+        self.height = height
+        self.log_y = log_y
+        self._axes(x_label, y_label)
+
+    def map(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Return view coordinates (N, 2) of data points (y log10 if ``log_y``)."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if self.log_y:
+            with np.errstate(divide='ignore'):
+                y = np.log10(np.abs(y))
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        u = (x - x0) / (x1 - x0) * self.width
+        v = (y - y0) / (y1 - y0) * self.height
+        return np.stack([u, self.height - v], axis=-1)
+
+    def _axes(self, x_label: str, y_label: str) -> None:
+        rec, w, h = self.rec, self.width, self.height
+        frame = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]]
+        rec.log(f'{self.path}/axes/frame', rr.LineStrips2D([frame], colors=GREY, radii=0.002),
+                static=True)
+        x_ticks = nice_ticks(*self.x_range)
+        y_ticks = (np.arange(math.ceil(self.y_range[0]), math.floor(self.y_range[1]) + 1)
+                   if self.log_y else nice_ticks(*self.y_range))
+        marks, points, labels = [], [], []
+        for xt in x_ticks:
+            u = float(self.map(xt, self.y_range[0] if not self.log_y else 1.0)[0])
+            marks.append([[u, h], [u, h - 0.025]])
+            points.append([u, h + 0.045])
+            labels.append(f'{xt:g}')
+        for yt in y_ticks:
+            v = (yt - self.y_range[0]) / (self.y_range[1] - self.y_range[0]) * h
+            marks.append([[0.0, h - v], [0.025, h - v]])
+            points.append([-0.09, h - v])
+            labels.append(f'1e{int(yt)}' if self.log_y else f'{yt:g}')
+        rec.log(f'{self.path}/axes/ticks', rr.LineStrips2D(marks, colors=GREY, radii=0.002),
+                static=True)
+        rec.log(f'{self.path}/axes/tick_labels',
+                rr.Points2D(points, labels=labels, colors=(200, 200, 200), radii=0.001,
+                            show_labels=True), static=True)
+        rec.log(f'{self.path}/axes/titles',
+                rr.Points2D([[w / 2.0, h + 0.12], [0.0, -0.07]], labels=[x_label, y_label],
+                            colors=(120, 120, 120), radii=0.001, show_labels=True),
+                static=True)
+
+    def line(self, name: str, x: np.ndarray, y: np.ndarray, color: Sequence[int],
+             label: Optional[str] = None, radius: float = 0.005) -> None:
+        """Log a polyline (NaN-separated pieces become separate strips)."""
+        pts = self.map(x, y)
+        good = np.all(np.isfinite(pts), axis=1)
+        strips, start = [], None
+        for k, ok in enumerate(np.append(good, False)):
+            if ok and start is None:
+                start = k
+            elif not ok and start is not None:
+                if k - start >= 2:
+                    strips.append(pts[start:k])
+                start = None
+        self.rec.log(f'{self.path}/{name}', rr.LineStrips2D(strips, colors=color, radii=radius),
+                     static=True)
+        if label:
+            self.legend(name, label, color)
+
+    def points(self, name: str, x: np.ndarray, y: np.ndarray, color: Sequence[int],
+               label: Optional[str] = None, radius: float = 0.012) -> None:
+        """Log markers at data points."""
+        pts = self.map(x, y)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        self.rec.log(f'{self.path}/{name}', rr.Points2D(pts, colors=color, radii=radius),
+                     static=True)
+        if label:
+            self.legend(name, label, color)
+
+    _legend_rows: Dict[str, int] = {}
+
+    def legend(self, name: str, label: str, color: Sequence[int]) -> None:
+        """Add a legend entry (a labelled marker) at the top right inside the frame."""
+        row = Plot2D._legend_rows.get(self.path, 0)
+        Plot2D._legend_rows[self.path] = row + 1
+        self.rec.log(f'{self.path}/legend/{name}',
+                     rr.Points2D([[self.width * 0.62, 0.06 + 0.075 * row]], colors=color,
+                                 radii=0.015, labels=[label], show_labels=True), static=True)
+
+
+# ---------------------------------------------------------------------------
+# data of the figures
+# ---------------------------------------------------------------------------
+
+def steady_orbit(params: WheelParams, model: str, rate: float = 2000.0) -> Dict[str, np.ndarray]:
+    """
+    Return one steady stance (theta, theta_dot) from the exact model, closed by its impact.
+
+    Starts at theta^+ with theta_dot^+_eq (eq. 2.12), so the simulated stance
+    is the limit cycle; the orbit is closed by the impact jump (theta^-,
+    theta_dot^-) -> (theta^+, theta_dot^+) (posture kept, eq. 2.10).
+    """
+    v_plus = theory.theta_dot_plus_eq(params, model)
+    if v_plus is None:
+        raise ParameterError(f'the {model} model has no steady gait at alpha = '
+                             f'{params.alpha:.6g} rad, phi = {params.phi:.6g} rad')
+    result = hybrid.simulate(params, model, 1, theta_dot0=v_plus)
+    samples = result.sample(rate, t_max=result.impacts[0].time)
+    impact = result.impacts[0]
+    theta = np.append(samples['theta'], impact.theta_minus)
+    theta_dot = np.append(samples['theta_dot'], impact.theta_dot_minus)
+    return {'theta': theta, 'theta_dot': theta_dot,
+            'jump_theta': np.array([impact.theta_minus, impact.theta_plus]),
+            'jump_theta_dot': np.array([impact.theta_dot_minus, impact.theta_dot_plus])}
+
+
+def fast_start(params: WheelParams, model: str, steps: int, rate: float = 500.0) -> Dict:
+    """
+    Return the walk from the impact posture with a high angular velocity (Figs. 4-5).
+
+    theta_dot0 = :func:`rimless_ros.model.default_theta_dot0` (up to 1.5x the
+    steady rate while the leg stays on the ground).  Keys: ``result``
+    (SimulationResult), ``samples`` (time, theta, theta_dot, stance),
+    ``error_minus``/``error_plus`` (Delta theta_dot^-/+ per step).
+    """
+    result = hybrid.simulate(params, model, steps)
+    samples = result.sample(rate, t_max=result.impacts[-1].time if result.impacts else None)
+    v_minus = theory.theta_dot_minus_eq(params, model)
+    v_plus = theory.theta_dot_plus_eq(params, model)
+    return {'result': result, 'samples': samples,
+            'error_minus': result.column('theta_dot_minus') - v_minus,
+            'error_plus': result.column('theta_dot_plus') - v_plus}
+
+
+def t_star_surface(alpha_n: int, phi_n: int, omega: float) -> Dict[str, np.ndarray]:
+    """
+    Return the T* surface grid of Fig. 6 over phi_min + EPSILON <= phi < 1, 0 < alpha < pi/2.
+
+    The domain is not a rectangle in (alpha, phi): each alpha column runs
+    from phi_min(alpha) + EPSILON to 1 with points packed towards phi_min
+    (quadratic spacing), where T* rises steeply.  Evaluated in one call of
+    :func:`rimless_ros.theory.step_period_linear_raw` (vectorized).
+    """
+    alpha = np.linspace(0.02, math.pi / 2.0 - 0.01, alpha_n)
+    phi_lo = theory.phi_min_raw(alpha, 'linear') + EPSILON
+    s = np.linspace(0.0, 1.0, phi_n) ** 2
+    phi = phi_lo[:, None] + s[None, :] * (0.999 - phi_lo[:, None])
+    a = np.broadcast_to(alpha[:, None], phi.shape)
+    t_star = theory.step_period_linear_raw(a, phi, omega)
+    return {'alpha': a, 'phi': phi, 't_star': t_star,
+            'edge': theory.step_period_linear_raw(alpha, phi_lo, omega), 'alpha_1d': alpha,
+            'phi_edge': phi_lo}
+
+
+def grid_mesh(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Return vertices (N, 3) and triangles (M, 3) of a structured (n, m) grid surface."""
+    n, m = x.shape
+    vertices = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(m - 1), indexing='ij')
+    v00 = (i * m + j).ravel()
+    v01, v10, v11 = v00 + 1, v00 + m, v00 + m + 1
+    tris = np.concatenate([np.stack([v00, v10, v11], 1), np.stack([v00, v11, v01], 1)])
+    good = np.all(np.isfinite(vertices[tris][:, :, 2]), axis=1)
+    return vertices, tris[good]
+
+
+# ---------------------------------------------------------------------------
+# logging
+# ---------------------------------------------------------------------------
+
+def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: int,
+                which: Sequence[str] = FIGURES) -> Dict[str, object]:
+    """Log the figures ``which`` into ``rec``; return the computed data (for tests)."""
+    out: Dict[str, object] = {}
+    models = (('nonlinear', NONLINEAR_COLOR), ('linear', LINEAR_COLOR))
+    ell = params.leg_length
+    if 'fig2' in which:
+        theta = np.linspace(-1.0, 1.0, 401)
+        plot = Plot2D(rec, 'fig2', (-0.9 * ell, 0.9 * ell), (0.45 * ell, 1.05 * ell),
+                      'x_c [m]', 'z_c [m]')
+        stance = np.linspace(params.theta_plus, params.theta_minus, 101)
+        for name, color in models:
+            x, z = theory.com_path(params, theta, name)
+            label = ('nonlinear (l sin(theta), l cos(theta))' if name == 'nonlinear' else
+                     'linearized (x_bar_c, z_bar_c), sec. III-C')
+            plot.line(f'{name}/path', x, z, color, label, radius=0.004)
+            xs, zs = theory.com_path(params, stance, name)
+            plot.line(f'{name}/stance', xs, zs, color, radius=0.01)
+        out['fig2'] = {'theta': theta}
+    if 'fig3' in which:
+        orbits = {name: steady_orbit(params, name) for name, _ in models}
+        v_max = max(float(np.max(o['theta_dot'])) for o in orbits.values())
+        plot = Plot2D(rec, 'fig3', (params.theta_plus - 0.05, params.theta_minus + 0.05),
+                      (0.0, 1.15 * v_max), 'theta [rad]', 'theta_dot [rad/s]')
+        for name, color in models:
+            o = orbits[name]
+            plot.line(f'{name}/stance', o['theta'], o['theta_dot'], color,
+                      f'{name} steady stance', radius=0.006)
+            plot.line(f'{name}/impact', o['jump_theta'], o['jump_theta_dot'], color,
+                      radius=0.002)
+        out['fig3'] = orbits
+    if 'fig4' in which or 'fig5' in which:
+        walks = {name: fast_start(params, name, steps) for name, _ in models}
+        out['walks'] = walks
+    if 'fig4' in which:
+        for name, _ in models:
+            s = walks[name]['samples']
+            times = [rr.TimeColumn('sim_time', duration=s['time'])]
+            rec.send_columns(f'fig4/{name}/energy_linearized', indexes=times,
+                             columns=rr.Scalars.columns(scalars=theory.linearized_energy(
+                                 params, s['theta'], s['theta_dot'])))
+            rec.send_columns(f'fig4/{name}/energy_nonlinear', indexes=times,
+                             columns=rr.Scalars.columns(scalars=theory.nonlinear_energy(
+                                 params, s['theta'], s['theta_dot'])))
+            rec.log(f'fig4/{name}/energy_linearized',
+                    rr.SeriesLines(names=f'E(x) (eq. 3.03), {name} model [J]',
+                                   colors=BLUE, widths=2.0), static=True)
+            rec.log(f'fig4/{name}/energy_nonlinear',
+                    rr.SeriesLines(names=f'K + m g l cos(theta), {name} model [J]',
+                                   colors=ORANGE, widths=1.0), static=True)
+    if 'fig5' in which:
+        errors = np.concatenate([np.abs(w[k]) for w in walks.values()
+                                 for k in ('error_minus', 'error_plus')])
+        errors = errors[errors > 0]
+        lo = math.floor(math.log10(max(errors.min(), 1e-16)))
+        hi = math.ceil(math.log10(errors.max()))
+        plot = Plot2D(rec, 'fig5', (0.0, steps + 1.0), (lo, hi), 'step i',
+                      '|Delta theta_dot| [rad/s]', log_y=True)
+        for name, color in models:
+            i = np.arange(1, len(walks[name]['error_minus']) + 1)
+            light = tuple(int(c + 0.55 * (255 - c)) for c in color)
+            plot.points(f'{name}/minus', i, walks[name]['error_minus'], color,
+                        f'|Delta theta_dot^-_i|, {name}', radius=0.010)
+            plot.points(f'{name}/plus', i, walks[name]['error_plus'], light,
+                        f'|Delta theta_dot^+_i|, {name}', radius=0.007)
+        ref = np.abs(walks['linear']['error_minus'][0]) * math.cos(params.alpha) ** (
+            2.0 * (np.arange(1, steps + 1) - 1.0))
+        plot.line('cos_alpha_rate', np.arange(1, steps + 1), ref, GREY,
+                  'slope cos^2(alpha) per step (cos(alpha) per phase)', radius=0.002)
+    if 'fig6' in which:
+        surf = t_star_surface(grid, grid, params.omega)
+        vertices, tris = grid_mesh(surf['alpha'], surf['phi'], surf['t_star'])
+        t_hi = float(np.nanmax(surf['t_star']))
+        rec.log('fig6/surface', rr.Mesh3D(vertex_positions=vertices, triangle_indices=tris,
+                                          vertex_colors=colormap(vertices[:, 2], 0.0, t_hi)),
+                static=True)
+        edge = np.stack([surf['alpha_1d'], surf['phi_edge'], surf['edge']], axis=1)
+        rec.log('fig6/edge', rr.LineStrips3D([edge], colors=RED, radii=0.012), static=True)
+        rec.log('fig6/axes', rr.Arrows3D(origins=np.zeros((3, 3)),
+                                         vectors=[[1.7, 0, 0], [0, 1.1, 0], [0, 0, t_hi * 1.05]],
+                                         colors=DARK, radii=0.006,
+                                         labels=['alpha [rad]', 'phi [rad]', 'T* [s]']),
+                static=True)
+        ticks = [[a, -0.05, 0] for a in (0.5, 1.0, 1.5)] + [[-0.05, f, 0] for f in (0.5, 1.0)]
+        rec.log('fig6/ticks', rr.Points3D(ticks, radii=0.01, colors=GREY,
+                                          labels=['0.5', '1.0', '1.5', '0.5', '1.0']),
+                static=True)
+        out['fig6'] = {'vertices': vertices, 'triangles': tris, 'surface': surf}
+    if 'fig7' in which or 'forming' in which:
+        alpha = np.linspace(0.005, math.pi / 2.0 - 0.005, 4 * grid)
+        phi = np.linspace(0.0025, 0.9975, 2 * grid)
+        sweep = theory.sweep(alpha, phi, params.omega)
+        out['sweep'] = sweep
+    if 'fig7' in which:
+        _log_map(rec, 'fig7', sweep['alpha'], sweep['phi'], sweep['t_star'], 'T* [s]',
+                 curves=[('phi_min', sweep['phi_min_linear'], RED,
+                          'phi_min = (alpha/2) tan^2(alpha/2)')], v_hi=1.5)
+    if 'forming' in which:
+        t_nl = np.where(sweep['walks_nonlinear'], sweep['t_nonlinear'], np.nan)
+        _log_map(rec, 'forming', sweep['alpha'], sweep['phi'], t_nl,
+                 'nonlinear T [s]',
+                 curves=[('phi_min_nonlinear', sweep['phi_min_nonlinear'], RED,
+                          'phi_min nonlinear (passes mid-stance)'),
+                         ('phi_min_linear', sweep['phi_min_linear'], ORANGE,
+                          'phi_min linear'),
+                         ('phi_max', sweep['phi_max'], VIOLET,
+                          'phi_max (leg force >= 0 at theta^-)')],
+                 v_hi=1.5, phi_clip=0.5)
+        rec.log('forming/example', rr.Points2D(
+            [_map_xy(params.alpha, params.phi, sweep['alpha'], sweep['phi'], 0.5)],
+            colors=(255, 255, 255), radii=4.0, labels=['paper example'], show_labels=True),
+            static=True)
+    return out
+
+
+MAP_HEIGHT = 400
+
+
+def _map_xy(alpha: float, phi: float, alpha_grid: np.ndarray, phi_grid: np.ndarray,
+            phi_clip: Optional[float] = None) -> List[float]:
+    """Return image pixel coordinates of (alpha, phi) in a map of :func:`_log_map`."""
+    phi_hi = phi_grid[-1] if phi_clip is None else phi_clip
+    width = 2 * MAP_HEIGHT
+    u = (alpha - alpha_grid[0]) / (alpha_grid[-1] - alpha_grid[0]) * width
+    v = (1.0 - (phi - phi_grid[0]) / (phi_hi - phi_grid[0])) * MAP_HEIGHT
+    return [float(u), float(v)]
+
+
+def _log_map(rec: rr.RecordingStream, path: str, alpha: np.ndarray, phi: np.ndarray,
+             value: np.ndarray, unit: str, curves: list, v_hi: float,
+             phi_clip: Optional[float] = None) -> None:
+    """Log a coloured (alpha, phi) map image, its colour bar, axes and curves."""
+    keep = phi <= (phi_clip if phi_clip is not None else phi[-1]) + 1e-12
+    phi_v = phi[keep]
+    val = value[:, keep]
+    # Resample to the image size: rows = phi (top = high phi), columns = alpha.
+    width, height = 2 * MAP_HEIGHT, MAP_HEIGHT
+    ai = np.clip(np.round(np.linspace(0, len(alpha) - 1, width)).astype(int), 0, None)
+    pi = np.clip(np.round(np.linspace(len(phi_v) - 1, 0, height)).astype(int), 0, None)
+    img = colormap(val[np.ix_(ai, pi)].T, 0.0, v_hi)
+    rec.log(f'{path}/map', rr.Image(img), static=True)
+    phi_hi = phi_v[-1] if phi_clip is None else phi_clip
+    # Colour bar to the right of the map.
+    bar_vals = np.linspace(v_hi, 0.0, height)
+    bar = colormap(np.repeat(bar_vals[:, None], 24, axis=1), 0.0, v_hi)
+    rec.log(f'{path}/colorbar', rr.Transform3D(translation=[width + 30, 0, 0]), static=True)
+    rec.log(f'{path}/colorbar/image', rr.Image(bar), static=True)
+    ticks = nice_ticks(0.0, v_hi, 5)
+    rec.log(f'{path}/colorbar/labels', rr.Points2D(
+        [[40.0, (1.0 - t / v_hi) * height] for t in ticks], radii=0.5, colors=(200, 200, 200),
+        labels=[f'{t:g}' + (f' ({unit}; >= {v_hi:g} saturated)' if k == len(ticks) - 1
+                            else '') for k, t in enumerate(ticks)], show_labels=True),
+        static=True)
+    # Axes ticks (pixel coordinates).
+    pts, labels = [], []
+    for a in nice_ticks(alpha[0], alpha[-1], 6):
+        pts.append(_map_xy(a, phi_v[0], alpha, phi_v, phi_clip))
+        pts[-1][1] = height + 14.0
+        labels.append(f'{a:g}')
+    for f in nice_ticks(phi_v[0], phi_hi, 5):
+        pts.append(_map_xy(alpha[0], f, alpha, phi_v, phi_clip))
+        pts[-1][0] = -22.0
+        labels.append(f'{f:g}')
+    pts.append([width / 2.0, height + 40.0])
+    labels.append('alpha [rad]')
+    pts.append([-22.0, -20.0])
+    labels.append('phi [rad]')
+    rec.log(f'{path}/axes', rr.Points2D(pts, labels=labels, radii=0.5, colors=(200, 200, 200),
+                                        show_labels=True), static=True)
+    for k, (name, phi_curve, color, label) in enumerate(curves):
+        inside = phi_curve <= phi_hi
+        xy = np.array([_map_xy(a, f, alpha, phi_v, phi_clip)
+                       for a, f in zip(alpha[inside], phi_curve[inside])])
+        if len(xy) >= 2:
+            rec.log(f'{path}/curves/{name}', rr.LineStrips2D([xy], colors=color, radii=1.5),
+                    static=True)
+        rec.log(f'{path}/legend/{name}', rr.Points2D(
+            [[width * 0.55, 20.0 + 22.0 * k]], colors=color, radii=5.0, labels=[label],
+            show_labels=True), static=True)
+
+
+def figure_view(name: str, params: WheelParams) -> rrb.View:
+    """Return the blueprint view of one figure."""
+    title = TITLES[name]
+    white = (255, 255, 255)
+    if name == 'fig4':
+        return rrb.Horizontal(
+            rrb.TimeSeriesView(origin='/fig4/linear', name='Fig. 4: linearized model E(x) [J]'),
+            rrb.TimeSeriesView(origin='/fig4/nonlinear',
+                               name='Fig. 4 analogue: nonlinear model, energies [J]'),
+            name=title)
+    if name == 'fig6':
+        eye = rrb.EyeControls3D(position=(3.6, -2.2, 3.2), look_target=(0.75, 0.5, 0.6),
+                                eye_up=(0.0, 0.0, 1.0))
+        return rrb.Spatial3DView(origin='/fig6', name=title, eye_controls=eye,
+                                 background=white)
+    if name in ('fig7', 'forming'):
+        return rrb.Spatial2DView(origin=f'/{name}', name=title, background=(40, 40, 40),
+                                 visual_bounds=rrb.VisualBounds2D(
+                                     x_range=(-60.0, 2 * MAP_HEIGHT + 190.0),
+                                     y_range=(-40.0, MAP_HEIGHT + 60.0)))
+    return rrb.Spatial2DView(origin=f'/{name}', name=title, background=white,
+                             visual_bounds=rrb.VisualBounds2D(x_range=(-0.25, 1.7),
+                                                              y_range=(-0.15, 1.2)))
+
+
+def figures_blueprint(params: WheelParams, which: Sequence[str] = FIGURES) -> rrb.Blueprint:
+    """Return a blueprint: one figure alone, or a grid of all of them."""
+    views = [figure_view(name, params) for name in which]
+    body = views[0] if len(views) == 1 else rrb.Grid(*views, grid_columns=3)
+    return rrb.Blueprint(body, rrb.TimePanel(timeline='sim_time', state='collapsed',
+                                             play_state='following'),
+                         collapse_panels=True)
+
+
+def write_recording(path: str, params: WheelParams, steps: int, grid: int,
+                    which: Sequence[str] = FIGURES,
+                    application_id: str = 'rimless_ros_figures') -> Dict[str, object]:
+    """Write the figures ``which`` to the .rrd ``path`` with their blueprint; return data."""
+    rec = rr.RecordingStream(application_id, make_default=False, make_thread_default=False)
+    rec.save(path, default_blueprint=figures_blueprint(params, which))
+    rec.set_log_time_enabled(False)
+    Plot2D._legend_rows.clear()
+    try:
+        rec.log('readme', rr.TextDocument(__doc__ or '', media_type='text/markdown'),
+                static=True)
+        return log_figures(rec, params, steps, grid, which)
+    finally:
+        rec.flush()
+        rec.disconnect()
+
+
+# ---------------------------------------------------------------------------
+# headless screenshots
+# ---------------------------------------------------------------------------
+
+def check_unshare() -> None:
+    """Raise ScreenshotError (one line) unless ``unshare -n`` works here."""
+    if shutil.which('unshare') is None:
+        raise ScreenshotError('--png needs unshare(1) (util-linux) to run the viewer '
+                              'without network; it is not installed')
+    probe = subprocess.run(['unshare', '-n', 'true'], capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise ScreenshotError('--png runs the viewer under `unshare -n`, which is not '
+                              f'permitted here: {probe.stderr.strip() or "unknown error"}')
+
+
+def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300.0) -> None:
+    """
+    Render ``rrd`` with the bundled viewer headless under ``unshare -n`` into ``png``.
+
+    The viewer's gRPC server binds 127.0.0.1 (and the network namespace has
+    no interface but loopback anyway).  Needs a Vulkan driver (e.g. Mesa's
+    lavapipe, Debian package mesa-vulkan-drivers) for the headless renderer.
+    """
+    check_unshare()
+    if os.path.exists(png):
+        os.remove(png)
+    cmd = ['unshare', '-n', sys.executable, '-m', 'rerun', '--headless', '--bind', '127.0.0.1',
+           '--window-size', size, '--screenshot-to', png, rrd]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise ScreenshotError(f'the headless viewer did not finish within {timeout:g} s') \
+            from None
+    if proc.returncode != 0 or not os.path.exists(png):
+        lines = [ln for ln in (proc.stderr + proc.stdout).splitlines()
+                 if 'panicked' in ln or 'Error' in ln or 'error' in ln]
+        hint = lines[0].strip() if lines else f'exit status {proc.returncode}'
+        if 'render context' in hint or 'graphics adapter' in hint:
+            hint += ' (no usable Vulkan driver: install mesa-vulkan-drivers)'
+        raise ScreenshotError(f'headless screenshot of {rrd} failed: {hint}')
+
+
+# ---------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``rimless figures`` options."""
+    from rimless_ros.cli import finite_float, positive_int
+    parser.add_argument('--rrd', required=True, help='output .rrd recording')
+    parser.add_argument('--png', default=None, metavar='DIR',
+                        help='also write one headless screenshot per figure into DIR')
+    parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
+                        help='angle between legs [rad] (pi/6; the paper does not state it)')
+    parser.add_argument('--phi', type=finite_float, default=0.10,
+                        help="slope [rad] (0.10, the paper's example)")
+    parser.add_argument('--steps', type=positive_int, default=30,
+                        help='steps of the fast start of Figs. 4-5 (30)')
+    parser.add_argument('--grid', type=positive_int, default=120,
+                        help='grid resolution of Figs. 6-7 and the forming map (120)')
+    parser.add_argument('--window-size', default='1600x1000',
+                        help='screenshot size in points, WIDTHxHEIGHT (1600x1000)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
+    from rimless_ros.cli import UsageError
+    params = WheelParams(alpha=args.alpha, phi=args.phi)
+    for model_name in ('linear', 'nonlinear'):
+        if not theory.walks(params, model_name):
+            raise UsageError(f'the {model_name} model has no steady gait at alpha = '
+                             f'{args.alpha:g} rad, phi = {args.phi:g} rad; choose phi in '
+                             f'({theory.phi_min(args.alpha, "nonlinear"):.4g}, '
+                             f'{theory.phi_max(args.alpha):.4g}) rad')
+    if not 2 <= args.steps <= 1000:
+        raise UsageError(f'--steps must be in [2, 1000], got {args.steps}')
+    if not 4 <= args.grid <= 1000:
+        raise UsageError(f'--grid must be in [4, 1000], got {args.grid}')
+    rrd = args.rrd
+    if not rrd.endswith('.rrd'):
+        raise UsageError(f'--rrd must end in .rrd, got {rrd!r}')
+    parent = os.path.dirname(os.path.abspath(rrd))
+    if not os.path.isdir(parent):
+        raise UsageError(f'--rrd directory does not exist: {parent!r}')
+    size = str(args.window_size)
+    parts = size.split('x')
+    if len(parts) != 2 or not all(p.isdigit() and 100 <= int(p) <= 8000 for p in parts):
+        raise UsageError(f'--window-size must be WIDTHxHEIGHT with 100..8000 each, got {size!r}')
+    if args.png is not None:
+        if not os.path.isdir(args.png):
+            raise UsageError(f'--png directory does not exist: {args.png!r}')
+        try:
+            check_unshare()
+        except ScreenshotError as exc:
+            raise UsageError(str(exc)) from None
+    write_recording(rrd, params, args.steps, args.grid)
+    print(f'wrote {rrd}: {", ".join(FIGURES)} (alpha = {params.alpha:.6g} rad, '
+          f'phi = {params.phi:.6g} rad)')
+    if args.png is None:
+        return 0
+    with tempfile.TemporaryDirectory(prefix='rimless-figures-') as tmp:
+        jobs = [(name, (name,)) for name in FIGURES] + [('all', FIGURES)]
+        for name, which in jobs:
+            part = os.path.join(tmp, f'{name}.rrd')
+            write_recording(part, params, args.steps, args.grid, which,
+                            application_id=f'rimless_ros_figures_{name}')
+            png = os.path.join(args.png, f'{name}.png')
+            try:
+                screenshot(part, png, size)
+            except ScreenshotError as exc:
+                raise UsageError(str(exc)) from None
+            print(f'wrote {png}')
+    return 0
