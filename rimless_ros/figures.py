@@ -56,6 +56,9 @@ from rimless_ros import theory
 from rimless_ros.params import ParameterError, WheelParams
 from rimless_ros.rerun_log import BLUE, DARK, GREY, ORANGE, RED, VIOLET
 
+T_AXIS_SCALE = 0.35
+"""Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""
+
 EPSILON = 1e-4
 """phi_min + EPSILON is the lower edge of the T* domain (sec. VI, Fig. 6)."""
 
@@ -81,15 +84,16 @@ class ScreenshotError(RuntimeError):
     """The headless viewer could not take a screenshot (one-line message)."""
 
 
-def colormap(value: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Map values to RGB uint8 (viridis-like) on [lo, hi]; NaN -> light grey."""
+def colormap(value: np.ndarray, lo: float, hi: float,
+             nan_color: Sequence[int] = (235, 235, 235)) -> np.ndarray:
+    """Map values to RGB uint8 (viridis-like) on [lo, hi]; NaN -> ``nan_color``."""
     v = np.asarray(value, dtype=float)
     s = np.clip((v - lo) / (hi - lo), 0.0, 1.0)
     pos = s * (len(_CMAP) - 1)
     k = np.clip(np.floor(np.nan_to_num(pos)).astype(int), 0, len(_CMAP) - 2)
     frac = np.nan_to_num(pos) - k
     rgb = _CMAP[k] * (1.0 - frac)[..., None] + _CMAP[k + 1] * frac[..., None]
-    rgb[~np.isfinite(v)] = (235, 235, 235)
+    rgb[~np.isfinite(v)] = nan_color
     return rgb.astype(np.uint8)
 
 
@@ -115,9 +119,11 @@ class Plot2D:
 
     def __init__(self, rec: rr.RecordingStream, path: str, x_range: Tuple[float, float],
                  y_range: Tuple[float, float], x_label: str, y_label: str,
-                 width: float = 1.6, height: float = 1.0, log_y: bool = False) -> None:
-        """Create the plot and log its axes (static)."""
+                 width: float = 1.6, height: float = 1.0, log_y: bool = False,
+                 legend_at: Tuple[float, float] = (0.62, 0.06)) -> None:
+        """Create the plot and log its axes (static); ``legend_at`` is a fraction of the box."""
         self.rec = rec
+        self.legend_at = legend_at
         self.path = path.rstrip('/')
         self.x_range = x_range
         self.y_range = y_range
@@ -126,7 +132,7 @@ class Plot2D:
         self.log_y = log_y
         self._axes(x_label, y_label)
 
-    def map(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def to_view(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Return view coordinates (N, 2) of data points (y log10 if ``log_y``)."""
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
@@ -148,7 +154,7 @@ class Plot2D:
                    if self.log_y else nice_ticks(*self.y_range))
         marks, points, labels = [], [], []
         for xt in x_ticks:
-            u = float(self.map(xt, self.y_range[0] if not self.log_y else 1.0)[0])
+            u = float(self.to_view(xt, self.y_range[0] if not self.log_y else 1.0)[0])
             marks.append([[u, h], [u, h - 0.025]])
             points.append([u, h + 0.045])
             labels.append(f'{xt:g}')
@@ -160,17 +166,17 @@ class Plot2D:
         rec.log(f'{self.path}/axes/ticks', rr.LineStrips2D(marks, colors=GREY, radii=0.002),
                 static=True)
         rec.log(f'{self.path}/axes/tick_labels',
-                rr.Points2D(points, labels=labels, colors=(200, 200, 200), radii=0.001,
+                rr.Points2D(points, labels=labels, colors=(30, 30, 30), radii=0.001,
                             show_labels=True), static=True)
         rec.log(f'{self.path}/axes/titles',
                 rr.Points2D([[w / 2.0, h + 0.12], [0.0, -0.07]], labels=[x_label, y_label],
-                            colors=(120, 120, 120), radii=0.001, show_labels=True),
+                            colors=(0, 0, 0), radii=0.001, show_labels=True),
                 static=True)
 
     def line(self, name: str, x: np.ndarray, y: np.ndarray, color: Sequence[int],
              label: Optional[str] = None, radius: float = 0.005) -> None:
-        """Log a polyline (NaN-separated pieces become separate strips)."""
-        pts = self.map(x, y)
+        """Log a data polyline; NaN-separated pieces become separate strips."""
+        pts = self.to_view(x, y)
         good = np.all(np.isfinite(pts), axis=1)
         strips, start = [], None
         for k, ok in enumerate(np.append(good, False)):
@@ -188,7 +194,7 @@ class Plot2D:
     def points(self, name: str, x: np.ndarray, y: np.ndarray, color: Sequence[int],
                label: Optional[str] = None, radius: float = 0.012) -> None:
         """Log markers at data points."""
-        pts = self.map(x, y)
+        pts = self.to_view(x, y)
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         self.rec.log(f'{self.path}/{name}', rr.Points2D(pts, colors=color, radii=radius),
                      static=True)
@@ -202,7 +208,8 @@ class Plot2D:
         row = Plot2D._legend_rows.get(self.path, 0)
         Plot2D._legend_rows[self.path] = row + 1
         self.rec.log(f'{self.path}/legend/{name}',
-                     rr.Points2D([[self.width * 0.62, 0.06 + 0.075 * row]], colors=color,
+                     rr.Points2D([[self.width * self.legend_at[0],
+                                   self.height * self.legend_at[1] + 0.075 * row]], colors=color,
                                  radii=0.015, labels=[label], show_labels=True), static=True)
 
 
@@ -295,7 +302,7 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
     if 'fig2' in which:
         theta = np.linspace(-1.0, 1.0, 401)
         plot = Plot2D(rec, 'fig2', (-0.9 * ell, 0.9 * ell), (0.45 * ell, 1.05 * ell),
-                      'x_c [m]', 'z_c [m]')
+                      'x_c [m]', 'z_c [m]', legend_at=(0.33, 0.55))
         stance = np.linspace(params.theta_plus, params.theta_minus, 101)
         for name, color in models:
             x, z = theory.com_path(params, theta, name)
@@ -308,8 +315,11 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
     if 'fig3' in which:
         orbits = {name: steady_orbit(params, name) for name, _ in models}
         v_max = max(float(np.max(o['theta_dot'])) for o in orbits.values())
+        v_min = min(float(np.min(o['theta_dot'])) for o in orbits.values())
+        pad = 0.25 * (v_max - v_min)
         plot = Plot2D(rec, 'fig3', (params.theta_plus - 0.05, params.theta_minus + 0.05),
-                      (0.0, 1.15 * v_max), 'theta [rad]', 'theta_dot [rad/s]')
+                      (v_min - 2.0 * pad, v_max + pad), 'theta [rad]', 'theta_dot [rad/s]',
+                      legend_at=(0.3, 0.75))
         for name, color in models:
             o = orbits[name]
             plot.line(f'{name}/stance', o['theta'], o['theta_dot'], color,
@@ -343,36 +353,50 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
         lo = math.floor(math.log10(max(errors.min(), 1e-16)))
         hi = math.ceil(math.log10(errors.max()))
         plot = Plot2D(rec, 'fig5', (0.0, steps + 1.0), (lo, hi), 'step i',
-                      '|Delta theta_dot| [rad/s]', log_y=True)
-        for name, color in models:
+                      '|Delta theta_dot| [rad/s]', log_y=True, legend_at=(0.08, 0.62))
+        # The linear markers are drawn larger, as rings around the nonlinear ones.
+        for name, color, size in (('linear', LINEAR_COLOR, 0.016),
+                                  ('nonlinear', NONLINEAR_COLOR, 0.009)):
             i = np.arange(1, len(walks[name]['error_minus']) + 1)
             light = tuple(int(c + 0.55 * (255 - c)) for c in color)
             plot.points(f'{name}/minus', i, walks[name]['error_minus'], color,
-                        f'|Delta theta_dot^-_i|, {name}', radius=0.010)
-            plot.points(f'{name}/plus', i, walks[name]['error_plus'], light,
-                        f'|Delta theta_dot^+_i|, {name}', radius=0.007)
+                        f'|Delta theta_dot^-_i|, {name}', radius=size)
+            # theta_dot^+_i comes half a step after theta_dot^-_i (plotted at i + 1/2).
+            plot.points(f'{name}/plus', i + 0.5, walks[name]['error_plus'], light,
+                        f'|Delta theta_dot^+_i|, {name}', radius=0.7 * size)
         ref = np.abs(walks['linear']['error_minus'][0]) * math.cos(params.alpha) ** (
             2.0 * (np.arange(1, steps + 1) - 1.0))
-        plot.line('cos_alpha_rate', np.arange(1, steps + 1), ref, GREY,
+        plot.line('cos_alpha_rate', np.arange(1, steps + 1), ref, (90, 90, 90),
                   'slope cos^2(alpha) per step (cos(alpha) per phase)', radius=0.002)
     if 'fig6' in which:
         surf = t_star_surface(grid, grid, params.omega)
         vertices, tris = grid_mesh(surf['alpha'], surf['phi'], surf['t_star'])
         t_hi = float(np.nanmax(surf['t_star']))
-        rec.log('fig6/surface', rr.Mesh3D(vertex_positions=vertices, triangle_indices=tris,
-                                          vertex_colors=colormap(vertices[:, 2], 0.0, t_hi)),
-                static=True)
+        # The data keep T* in seconds; the parent transform squeezes the T* axis for
+        # viewing (Fig. 6 of the paper is drawn in a box of similar proportions).
+        rec.log('fig6/plot', rr.Transform3D(scale=[1.0, 1.0, T_AXIS_SCALE]), static=True)
+        rec.log('fig6/plot/surface', rr.Mesh3D(
+            vertex_positions=vertices, triangle_indices=tris,
+            vertex_colors=colormap(vertices[:, 2], 0.0, 1.5)), static=True)
         edge = np.stack([surf['alpha_1d'], surf['phi_edge'], surf['edge']], axis=1)
-        rec.log('fig6/edge', rr.LineStrips3D([edge], colors=RED, radii=0.012), static=True)
-        rec.log('fig6/axes', rr.Arrows3D(origins=np.zeros((3, 3)),
-                                         vectors=[[1.7, 0, 0], [0, 1.1, 0], [0, 0, t_hi * 1.05]],
-                                         colors=DARK, radii=0.006,
-                                         labels=['alpha [rad]', 'phi [rad]', 'T* [s]']),
+        rec.log('fig6/plot/edge', rr.LineStrips3D([edge], colors=RED, radii=0.012),
                 static=True)
-        ticks = [[a, -0.05, 0] for a in (0.5, 1.0, 1.5)] + [[-0.05, f, 0] for f in (0.5, 1.0)]
-        rec.log('fig6/ticks', rr.Points3D(ticks, radii=0.01, colors=GREY,
-                                          labels=['0.5', '1.0', '1.5', '0.5', '1.0']),
-                static=True)
+        t_top = math.ceil(t_hi)
+        rec.log('fig6/plot/axes', rr.Arrows3D(
+            origins=np.zeros((3, 3)), vectors=[[1.75, 0, 0], [0, 1.15, 0], [0, 0, t_top + 0.3]],
+            colors=DARK, radii=0.006), static=True)
+        ticks = ([[a, -0.08, 0.0] for a in (0.5, 1.0, 1.5)]
+                 + [[-0.08, f, 0.0] for f in (0.5, 1.0)]
+                 + [[0.0, -0.08, float(t)] for t in range(1, t_top + 1)]
+                 + [[1.75, -0.2, 0.0], [-0.3, 1.15, 0.0], [0.0, -0.2, t_top + 0.3]])
+        labels = (['0.5', '1.0', '1.5', '0.5', '1.0'] + [str(t) for t in range(1, t_top + 1)]
+                  + ['alpha [rad]', 'phi [rad]', 'T* [s]'])
+        rec.log('fig6/plot/ticks', rr.Points3D(ticks, radii=0.01, colors=(0, 0, 0),
+                                               labels=labels, show_labels=True), static=True)
+        grid_lines = [[[a, 0.0, 0.0], [a, 1.0, 0.0]] for a in (0.5, 1.0, 1.5)] + [
+            [[0.0, f, 0.0], [math.pi / 2.0, f, 0.0]] for f in (0.5, 1.0)]
+        rec.log('fig6/plot/floor_grid', rr.LineStrips3D(grid_lines, colors=(200, 200, 200),
+                                                        radii=0.003), static=True)
         out['fig6'] = {'vertices': vertices, 'triangles': tris, 'surface': surf}
     if 'fig7' in which or 'forming' in which:
         alpha = np.linspace(0.005, math.pi / 2.0 - 0.005, 4 * grid)
@@ -425,7 +449,7 @@ def _log_map(rec: rr.RecordingStream, path: str, alpha: np.ndarray, phi: np.ndar
     width, height = 2 * MAP_HEIGHT, MAP_HEIGHT
     ai = np.clip(np.round(np.linspace(0, len(alpha) - 1, width)).astype(int), 0, None)
     pi = np.clip(np.round(np.linspace(len(phi_v) - 1, 0, height)).astype(int), 0, None)
-    img = colormap(val[np.ix_(ai, pi)].T, 0.0, v_hi)
+    img = colormap(val[np.ix_(ai, pi)].T, 0.0, v_hi, nan_color=(75, 75, 75))
     rec.log(f'{path}/map', rr.Image(img), static=True)
     phi_hi = phi_v[-1] if phi_clip is None else phi_clip
     # Colour bar to the right of the map.
@@ -436,9 +460,11 @@ def _log_map(rec: rr.RecordingStream, path: str, alpha: np.ndarray, phi: np.ndar
     ticks = nice_ticks(0.0, v_hi, 5)
     rec.log(f'{path}/colorbar/labels', rr.Points2D(
         [[40.0, (1.0 - t / v_hi) * height] for t in ticks], radii=0.5, colors=(200, 200, 200),
-        labels=[f'{t:g}' + (f' ({unit}; >= {v_hi:g} saturated)' if k == len(ticks) - 1
-                            else '') for k, t in enumerate(ticks)], show_labels=True),
-        static=True)
+        labels=[f'{t:g}' + (' and above' if k == len(ticks) - 1 else '')
+                for k, t in enumerate(ticks)], show_labels=True), static=True)
+    rec.log(f'{path}/colorbar/title', rr.Points2D([[12.0, height + 22.0]], radii=0.5,
+                                                  colors=(230, 230, 230), labels=[unit],
+                                                  show_labels=True), static=True)
     # Axes ticks (pixel coordinates).
     pts, labels = [], []
     for a in nice_ticks(alpha[0], alpha[-1], 6):
@@ -467,6 +493,42 @@ def _log_map(rec: rr.RecordingStream, path: str, alpha: np.ndarray, phi: np.ndar
             show_labels=True), static=True)
 
 
+CAPTIONS = {
+    'fig2': 'CoM over the stance foot for |theta| <= 1 (thin) and over the stance '
+            '[theta^+, theta^-] (thick). Blue: nonlinear, a circle. Red: linearized model, '
+            'z_bar = l (1 - theta^2/2), x_bar from the conserved energy (sec. III-C).',
+    'fig3': 'Steady gait of each model from the exact hybrid simulation: the stance arc '
+            'from (theta^+, theta_dot^+_eq) to (theta^-, theta_dot^-_eq) and the impact '
+            '(thin line) theta_dot^+ = cos(alpha) theta_dot^- at fixed posture.',
+    'fig4': 'From the impact posture with a high angular velocity: the linearized energy '
+            'E(x) (eq. 3.03) is constant during every stance of the linear model and drops '
+            'at every impact; the nonlinear model conserves K + m g l cos(theta).',
+    'fig5': 'State errors against the steady gait, log scale: |Delta theta_dot^-_i| '
+            '(dark) and |Delta theta_dot^+_i| (light, half a step later) fall by cos(alpha) '
+            'in every phase (eqs. 2.13, 4.12). Rings: linear; dots: nonlinear.',
+    'fig6': 'T* = atanh(F(alpha, phi)) / omega (eqs. 6.01-6.02) over phi_min + 1e-4 <= '
+            'phi < 1, 0 < alpha < pi/2. Red: T*(alpha, phi_min + 1e-4). Colour: T* '
+            '(0 to 1.5 s, yellow above).',
+    'fig7': 'T*(alpha, phi) in the alpha-phi plane; grey: no gait (phi <= phi_min); '
+            'red: phi_min = (alpha/2) tan^2(alpha/2).',
+    'forming': 'Forming condition of walking (future work of the paper): a nonlinear '
+               'gait exists for phi_min(alpha) < phi < phi_max(alpha); above phi_max the '
+               'leg force would be negative before impact (flight). Colour: exact '
+               'nonlinear step period.',
+}
+
+
+def caption(key: str, params: WheelParams, steps: int) -> str:
+    """Return the markdown caption of a figure (``all`` for the grid)."""
+    head = (f'**alpha = {params.alpha:.4f} rad (pi/{math.pi / params.alpha:.3g}), '
+            f'phi = {params.phi:.3g} rad**, m = {params.mass:g} kg, '
+            f'l = {params.leg_length:g} m, g = {params.gravity:g} m/s^2; '
+            f'{steps} steps in Figs. 4-5.\n\n')
+    if key == 'all':
+        return head + '\n\n'.join(f'**{TITLES[k]}**: {CAPTIONS[k]}' for k in FIGURES)
+    return head + f'**{TITLES[key]}**\n\n{CAPTIONS[key]}'
+
+
 def figure_view(name: str, params: WheelParams) -> rrb.View:
     """Return the blueprint view of one figure."""
     title = TITLES[name]
@@ -478,10 +540,10 @@ def figure_view(name: str, params: WheelParams) -> rrb.View:
                                name='Fig. 4 analogue: nonlinear model, energies [J]'),
             name=title)
     if name == 'fig6':
-        eye = rrb.EyeControls3D(position=(3.6, -2.2, 3.2), look_target=(0.75, 0.5, 0.6),
+        eye = rrb.EyeControls3D(position=(3.9, -2.4, 2.3), look_target=(0.8, 0.45, 0.35),
                                 eye_up=(0.0, 0.0, 1.0))
         return rrb.Spatial3DView(origin='/fig6', name=title, eye_controls=eye,
-                                 background=white)
+                                 background=white, line_grid=False)
     if name in ('fig7', 'forming'):
         return rrb.Spatial2DView(origin=f'/{name}', name=title, background=(40, 40, 40),
                                  visual_bounds=rrb.VisualBounds2D(
@@ -493,9 +555,12 @@ def figure_view(name: str, params: WheelParams) -> rrb.View:
 
 
 def figures_blueprint(params: WheelParams, which: Sequence[str] = FIGURES) -> rrb.Blueprint:
-    """Return a blueprint: one figure alone, or a grid of all of them."""
+    """Return a blueprint: one figure alone, or a grid of all of them, with a caption."""
     views = [figure_view(name, params) for name in which]
+    key = which[0] if len(which) == 1 else 'all'
     body = views[0] if len(views) == 1 else rrb.Grid(*views, grid_columns=3)
+    caption = rrb.TextDocumentView(origin=f'/captions/{key}', name='caption')
+    body = rrb.Horizontal(body, caption, column_shares=[5, 1])
     return rrb.Blueprint(body, rrb.TimePanel(timeline='sim_time', state='collapsed',
                                              play_state='following'),
                          collapse_panels=True)
@@ -512,6 +577,9 @@ def write_recording(path: str, params: WheelParams, steps: int, grid: int,
     try:
         rec.log('readme', rr.TextDocument(__doc__ or '', media_type='text/markdown'),
                 static=True)
+        key = which[0] if len(which) == 1 else 'all'
+        rec.log(f'captions/{key}', rr.TextDocument(caption(key, params, steps),
+                                                   media_type='text/markdown'), static=True)
         return log_figures(rec, params, steps, grid, which)
     finally:
         rec.flush()
