@@ -12,7 +12,7 @@ Three parts, all at the same (alpha, phi) = (pi/6, 0.1) rad, g = 9.81 m/s^2,
 l = 1 m, theta_dot0 = :func:`rimless_ros.model.default_theta_dot0`:
 
 1. speed, impacts (steps) per second of what a user calls:
-   ``model.simulate(..., keep_stances=False)`` and a ``HybridSimulator.step()``
+   ``model.simulate(...)`` and a ``HybridSimulator.step()``
    loop, against the reference integrator a user would write:
    ``scipy.integrate.solve_ivp(method='DOP853', rtol=atol=1e-10)`` with a
    terminal event at theta^- = alpha/2 + phi (direction +1), restarted at
@@ -319,7 +319,7 @@ def bench_accuracy(params: WheelParams, impacts: int) -> Dict[str, object]:
     out: Dict[str, object] = {'impacts': impacts, 'target': TARGET_REL_ERR}
     for name in MODELS:
         v0 = model.default_theta_dot0(params, name)
-        result = model.simulate(params, name, impacts, theta_dot0=v0, keep_stances=False)
+        result = model.simulate(params, name, impacts, theta_dot0=v0)
         ours_t = list(result.column('time'))
         ours_v = list(result.column('theta_dot_minus'))
         ivp_t, ivp_v = ivp_walk(params, name, v0, impacts)

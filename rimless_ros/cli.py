@@ -177,8 +177,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``rimless simulate``: the exact hybrid simulation for N impacts."""
     from rimless_ros import model
     params = params_from_args(args)
-    result = model.simulate(params, args.model, args.steps, args.theta_dot0,
-                            keep_stances=False)
+    result = model.simulate(params, args.model, args.steps, args.theta_dot0)
     impacts = [i.as_dict() for i in result.impacts]
     for row in impacts:
         for key in ('alpha', 'phi', 'alpha_next', 'phi_next'):

@@ -653,17 +653,16 @@ class SimulationResult:
 
 
 def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
-             theta_dot0: Optional[float] = None, keep_stances: bool = True) -> SimulationResult:
+             theta_dot0: Optional[float] = None) -> SimulationResult:
     """
     Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
 
     ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.  Runs of
     regular forward steps are computed in closed-form batches
     (:meth:`HybridSimulator.advance_batch`), every other impact one by one
-    (:meth:`HybridSimulator.step`).  ``keep_stances`` is accepted for
-    compatibility; stances are rebuilt from the impacts on demand.
+    (:meth:`HybridSimulator.step`).  Stances are rebuilt from the impacts on
+    demand (:attr:`SimulationResult.stances`).
     """
-    del keep_stances
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ParameterError(f'steps must be an integer in [0, inf), got {steps!r}')
     sim = HybridSimulator(params, model, theta_dot0)

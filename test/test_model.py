@@ -36,7 +36,7 @@ def test_converges_to_the_closed_form_gait(p, m):
     """theta_dot^-/+ and the period converge to theory (T* or the elliptic period)."""
     # The error shrinks by cos^2(alpha) per step: 400 steps reach round-off
     # for every alpha of the grid (cos^2(pi/3)^400 ... cos^2(pi/8)^400 < 1e-27).
-    result = model.simulate(p, m, 400, keep_stances=False)
+    result = model.simulate(p, m, 400)
     assert result.status == model.WALKING
     last = result.impacts[-1]
     assert last.theta_dot_minus == pytest.approx(theory.theta_dot_minus_eq(p, m), rel=1e-12)
@@ -50,7 +50,7 @@ def test_converges_to_the_closed_form_gait(p, m):
 @pytest.mark.parametrize('p,m', list(_grid()))
 def test_error_ratios_are_cos_alpha(p, m):
     """Delta theta_dot^+/Delta theta_dot^- -> R_bar, stance gain -> Q_bar, Delta K ratio -> eps."""
-    result = model.simulate(p, m, 400, keep_stances=False)
+    result = model.simulate(p, m, 400)
     v_minus = result.column('theta_dot_minus')
     v_plus = result.column('theta_dot_plus')
     d_minus = v_minus - theory.theta_dot_minus_eq(p, m)
