@@ -377,7 +377,7 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
         rec.log('fig6/plot', rr.Transform3D(scale=[1.0, 1.0, T_AXIS_SCALE]), static=True)
         rec.log('fig6/plot/surface', rr.Mesh3D(
             vertex_positions=vertices, triangle_indices=tris,
-            vertex_colors=colormap(vertices[:, 2], 0.0, 1.5)), static=True)
+            vertex_colors=colormap(vertices[:, 2], 0.0, 2.0)), static=True)
         edge = np.stack([surf['alpha_1d'], surf['phi_edge'], surf['edge']], axis=1)
         rec.log('fig6/plot/edge', rr.LineStrips3D([edge], colors=RED, radii=0.012),
                 static=True)
@@ -508,7 +508,7 @@ CAPTIONS = {
             'in every phase (eqs. 2.13, 4.12). Rings: linear; dots: nonlinear.',
     'fig6': 'T* = atanh(F(alpha, phi)) / omega (eqs. 6.01-6.02) over phi_min + 1e-4 <= '
             'phi < 1, 0 < alpha < pi/2. Red: T*(alpha, phi_min + 1e-4). Colour: T* '
-            '(0 to 1.5 s, yellow above).',
+            '(0 to 2 s, yellow above).',
     'fig7': 'T*(alpha, phi) in the alpha-phi plane; grey: no gait (phi <= phi_min); '
             'red: phi_min = (alpha/2) tan^2(alpha/2).',
     'forming': 'Forming condition of walking (future work of the paper): a nonlinear '
@@ -540,7 +540,7 @@ def figure_view(name: str, params: WheelParams) -> rrb.View:
                                name='Fig. 4 analogue: nonlinear model, energies [J]'),
             name=title)
     if name == 'fig6':
-        eye = rrb.EyeControls3D(position=(3.9, -2.4, 2.3), look_target=(0.8, 0.45, 0.35),
+        eye = rrb.EyeControls3D(position=(2.9, 2.9, 1.9), look_target=(0.75, 0.45, 0.3),
                                 eye_up=(0.0, 0.0, 1.0))
         return rrb.Spatial3DView(origin='/fig6', name=title, eye_controls=eye,
                                  background=white, line_grid=False)
