@@ -58,6 +58,7 @@ from typing import Any, Dict, List, Optional
 import weakref
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -96,6 +97,26 @@ ENERGY_ALIASES = {'energy_linearized': 'linearized', 'energy_nonlinear': 'nonlin
 def to_view(x: Any, z: Any) -> np.ndarray:
     """Return world (x, z) [m] as Rerun 2D coordinates (x, -z) (Rerun's y points down)."""
     return np.stack([np.asarray(x, dtype=float), -np.asarray(z, dtype=float)], axis=-1)
+
+
+_STRIP2D_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
+
+
+def strips_array(points: np.ndarray) -> pa.Array:
+    """
+    Return equal-length 2D line strips (S, P, 2) as the Arrow array of LineStrip2D.
+
+    Rerun's own numpy path builds the offsets in a Python loop over strips;
+    with P fixed the offsets are an arange, so this keeps the batch path
+    vectorized (the dominant cost of a flush otherwise).
+    """
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    count, per = points.shape[0], points.shape[1]
+    value_type = _STRIP2D_TYPE.value_type
+    flat = pa.array(points.reshape(-1), type=value_type.value_type)
+    inner = pa.FixedSizeListArray.from_arrays(flat, type=value_type)
+    offsets = pa.array(np.arange(0, (count + 1) * per, per, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, inner, type=_STRIP2D_TYPE)
 
 
 def spoke_count(alpha: float) -> int:
@@ -497,6 +518,20 @@ class RerunLogger:
             labels=['theta [rad]', 'theta_dot / omega']), static=True)
         rec.log('readme', rr.TextDocument(_README, media_type='text/markdown'), static=True)
 
+    def _segment_table(self) -> Dict[str, np.ndarray]:
+        """Return per-segment arrays (few segments), indexed by :meth:`_segment_index`."""
+        segs = self._segments
+        return {
+            'step': np.array([s.step for s in segs], dtype=np.int64),
+            'foot_x': np.array([s.foot_x for s in segs]),
+            'foot_z': np.array([s.foot_z for s in segs]),
+            'alpha': np.array([s.params.alpha for s in segs]),
+            'mass': np.array([s.params.mass for s in segs]),
+            'leg_length': np.array([s.params.leg_length for s in segs]),
+            'gravity': np.array([s.params.gravity for s in segs]),
+            'omega': np.array([s.params.omega for s in segs]),
+        }
+
     def _segment_index(self, t: np.ndarray) -> np.ndarray:
         starts = np.array([s.t0 for s in self._segments])
         return np.clip(np.searchsorted(starts, t, side='right') - 1, 0, len(starts) - 1)
@@ -511,8 +546,8 @@ class RerunLogger:
         have_segments = bool(self._segments)
         if have_segments:
             idx = self._segment_index(t)
-            segs = self._segments
-            steps = np.array([segs[i].step for i in idx], dtype=np.int64)
+            seg = self._segment_table()
+            steps = seg['step'][idx]
         else:
             steps = np.zeros(len(t), dtype=np.int64)
         times = [rr.TimeColumn('sim_time', duration=t), rr.TimeColumn('step', sequence=steps)]
@@ -520,12 +555,9 @@ class RerunLogger:
                          columns=rr.Scalars.columns(scalars=theta))
         rec.send_columns('plots/angle/theta_dot', indexes=times,
                          columns=rr.Scalars.columns(scalars=theta_dot))
-        params = [segs[i].params for i in idx] if have_segments else None
         energies = {ENERGY_ALIASES.get(key, key): value for key, value in energies.items()}
-        if params is not None:
-            mass = np.array([p.mass for p in params])
-            ell = np.array([p.leg_length for p in params])
-            grav = np.array([p.gravity for p in params])
+        if have_segments:
+            mass, ell, grav = seg['mass'][idx], seg['leg_length'][idx], seg['gravity'][idx]
             kin = 0.5 * mass * ell * ell * theta_dot * theta_dot
             pmax = mass * grav * ell
             p_lin = pmax * (1.0 - 0.5 * theta * theta)
@@ -541,8 +573,7 @@ class RerunLogger:
                 continue
             rec.send_columns(f'plots/energy/{key}', indexes=times,
                              columns=rr.Scalars.columns(scalars=value))
-        omega = (np.array([p.omega for p in params]) if params is not None
-                 else np.full(len(t), math.sqrt(9.81)))
+        omega = seg['omega'][idx] if have_segments else np.full(len(t), math.sqrt(9.81))
         rec.send_columns('phase/trajectory', indexes=times,
                          columns=rr.Points2D.columns(
                              positions=np.stack([theta, -theta_dot / omega], axis=1)))
@@ -563,11 +594,9 @@ class RerunLogger:
                     idx: np.ndarray, times: list) -> None:
         rec = self._rec
         assert rec is not None
-        segs = self._segments
-        foot_x = np.array([segs[i].foot_x for i in idx])
-        foot_z = np.array([segs[i].foot_z for i in idx])
-        alpha = np.array([segs[i].params.alpha for i in idx])
-        ell = np.array([segs[i].params.leg_length for i in idx])
+        seg = self._segment_table()
+        foot_x, foot_z = seg['foot_x'][idx], seg['foot_z'][idx]
+        alpha, ell = seg['alpha'][idx], seg['leg_length'][idx]
         n = spoke_count(float(alpha[-1]))
         geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, n)
         rows = len(t)
@@ -577,13 +606,13 @@ class RerunLogger:
         spokes[:, :, 0, :] = hub[:, None, :]
         spokes[:, :, 1, :] = ends
         rec.send_columns('world/wheel/spokes', indexes=times, columns=rr.LineStrips2D.columns(
-            strips=spokes.reshape(rows * n, 2, 2)).partition(np.full(rows, n)))
+            strips=strips_array(spokes.reshape(rows * n, 2, 2))).partition(np.full(rows, n)))
         stance = spokes[:, 0, :, :]
         rec.send_columns('world/wheel/stance_leg', indexes=times,
-                         columns=rr.LineStrips2D.columns(strips=stance))
+                         columns=rr.LineStrips2D.columns(strips=strips_array(stance)))
         marker = np.stack([hub, to_view(geo['mark_x'], geo['mark_z'])], axis=1)
         rec.send_columns('world/wheel/marker_spoke', indexes=times,
-                         columns=rr.LineStrips2D.columns(strips=marker))
+                         columns=rr.LineStrips2D.columns(strips=strips_array(marker)))
         rec.send_columns('world/wheel/hub', indexes=times,
                          columns=rr.Points2D.columns(positions=hub))
         rec.send_columns('world/wheel/foot', indexes=times,
@@ -596,7 +625,7 @@ class RerunLogger:
         keep = last['t'] >= t_impact
         t = last['t'][keep]
         idx = self._segment_index(t)
-        steps = np.array([self._segments[i].step for i in idx], dtype=np.int64)
+        steps = self._segment_table()['step'][idx]
         times = [rr.TimeColumn('sim_time', duration=t), rr.TimeColumn('step', sequence=steps)]
         self._send_wheel(t, last['theta'][keep], last['wheel'][keep], idx, times)
 
