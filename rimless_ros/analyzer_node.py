@@ -12,13 +12,27 @@ depth 1000: a late or restarted analyzer gets the recent impacts) and
   [rad/s] (when the model has a gait), ``r_bar``, ``q_bar``, ``eigenvalue``
   [-] (only when an estimate exists: the fixed-point estimate, else the
   theory-free secant);
-* per joint-state sample: ``energy_linearized`` E(x) (eq. 3.03) and
-  ``energy_kinetic`` K (eq. 3.005) [J];
+* ``energy_linearized`` E(x) (eq. 3.03) and ``energy_kinetic`` K (eq. 3.005)
+  [J] of the latest joint-state sample, at most ``energy_publish_rate`` times
+  per wall second (0 = one message per sample; see "Joint states" below);
 * ``summary`` (diagnostic_msgs/DiagnosticStatus, per impact): measured values
   next to the closed forms, key by key; ``/diagnostics`` at 1 Hz (wall time).
 
-Parameters: ``rerun`` ('off' | 'file' | 'grpc'), ``rerun_path``,
-``rerun_url``, ``noise_floor`` (relative), ``abs_noise_floor`` [rad/s].
+Joint states.  The ``/joint_states`` callback only appends (t, theta,
+wheel_rotation, theta_dot) to a buffer; the buffer goes through the pipeline
+in one vectorized batch (energies, Rerun log) every :data:`FLUSH_PERIOD` s of
+wall time, when it holds :data:`MAX_BATCH` samples, and before every impact,
+status, reset and at shutdown.  Flushing before an impact or status keeps the
+results identical to per-message processing in arrival order (the pipeline's
+state changes only there), so bag replay still equals live analysis.  Every
+received sample enters the analysis and the Rerun log; only the plot topics
+are decimated.  Impacts stay per message (lossless, in order).
+
+Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
+``rerun_path``, ``rerun_url``, ``noise_floor`` (relative),
+``abs_noise_floor`` [rad/s], ``energy_publish_rate`` [Hz of wall time]).
+``/diagnostics`` also carries the joint-state counters (status
+'rimless analyzer joint states': received, analysed, energy messages).
 Services: ``~/reset`` (std_srvs/Trigger) clears the analysis; ``~/summary``
 (std_srvs/Trigger) returns the segment summaries as JSON in ``message``.
 ``use_sim_time`` defaults to true (the node runs on ``/clock``).
@@ -29,18 +43,54 @@ from __future__ import annotations
 import json
 import math
 import sys
-from typing import Any, List, Optional
+import time
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
 
 from rimless_ros import ros_messages as rm
 from rimless_ros.analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
 from rimless_ros.pipeline import AnalysisPipeline
+from rimless_ros.ros_params import ParamSpec
 
 NODE_NAME = 'analyzer'
+STANCE, WHEEL = rm.JOINT_NAMES
 RERUN_MODES = ('off', 'file', 'grpc')
 DEFAULT_RERUN_URL = 'rerun+http://127.0.0.1:9876/proxy'
 DEFAULT_RERUN_PATH = 'rimless_analysis.rrd'
 REL_FLOOR_RANGE = (0.0, 1e-3)
 ABS_FLOOR_RANGE = (1e-300, 1.0)
+ENERGY_RATE_RANGE = (0.0, 1000.0)
+DEFAULT_ENERGY_RATE = 100.0
+FLUSH_PERIOD = 0.01
+"""Wall period [s] of the joint-state batch flush (bounds the added latency)."""
+MAX_BATCH = 1000
+"""Buffered joint-state samples that trigger a flush before the timer does."""
+
+PARAMETERS: Tuple[ParamSpec, ...] = (
+    ParamSpec('rerun', 'string', 'off', '', 'Rerun logging',
+              ' | '.join(RERUN_MODES) + ' (file: rerun_path, grpc: rerun_url)', 'start-up'),
+    ParamSpec('rerun_path', 'string', DEFAULT_RERUN_PATH, '',
+              '.rrd file written when rerun=file', 'non-empty path', 'start-up'),
+    ParamSpec('rerun_url', 'string', DEFAULT_RERUN_URL, '',
+              'Rerun gRPC URL used when rerun=grpc', 'rerun+http://127.0.0.1:PORT/proxy',
+              'start-up'),
+    ParamSpec('noise_floor', 'double', REL_FLOOR, '-',
+              'relative noise floor: an error is used only if |error| > '
+              'max(abs_noise_floor, noise_floor * theta_dot_eq)',
+              f'[0, {REL_FLOOR_RANGE[1]:g}]', 'next impact', float_range=REL_FLOOR_RANGE),
+    ParamSpec('abs_noise_floor', 'double', ABS_FLOOR, 'rad/s',
+              'absolute noise floor of errors and rate differences',
+              f'({ABS_FLOOR_RANGE[0]:g}, {ABS_FLOOR_RANGE[1]:g}]', 'next impact',
+              float_range=ABS_FLOOR_RANGE),
+    ParamSpec('energy_publish_rate', 'double', DEFAULT_ENERGY_RATE, 'Hz of wall time',
+              'most energy_linearized / energy_kinetic messages per second, each the '
+              'latest sample; 0 = one message per /joint_states sample',
+              f'[0, {ENERGY_RATE_RANGE[1]:g}]', 'immediately', float_range=ENERGY_RATE_RANGE),
+)
+"""Every parameter of the ``analyzer`` node (besides use_sim_time), in declaration order;
+the rerun* ones are read-only (read at start-up)."""
+SPECS: Dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
 SUMMARY_KEYS = (
     'step', 'time', 'segment', 'run_id', 'model', 'direction', 'alpha', 'phi', 'gap',
@@ -139,8 +189,7 @@ def _create_node() -> Any:
 
 def _node_class() -> type:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor,
-                                    SetParametersResult)
+    from rcl_interfaces.msg import SetParametersResult
     from rclpy.clock import Clock, ClockType
     from rclpy.exceptions import (InvalidParameterTypeException,
                                   InvalidParameterValueException)
@@ -165,6 +214,12 @@ def _node_class() -> type:
                 sink=make_sink(self._rerun, self._rerun_path, self._rerun_url,
                                self.get_logger().warning),
                 abs_floor=self._abs_floor, rel_floor=self._rel_floor, log=self._log)
+            self._clear_buffer()
+            self._received = 0  # /joint_states samples received (this process)
+            self._analysed = 0  # ... that entered the analysis (parameters known)
+            self._energy_published = 0  # energy_kinetic messages published
+            self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
+            self._energy_due = 0.0  # time.monotonic() of the next allowed energy message
             self.add_on_set_parameters_callback(self._on_set_parameters)
             topic = rm.ANALYSIS_PREFIX
             self._pubs = {name: self.create_publisher(Float64, topic + name, 10)
@@ -184,9 +239,11 @@ def _node_class() -> type:
                                      QoSProfile(depth=1, **latched))
             self.create_service(Trigger, '~/reset', self._on_reset)
             self.create_service(Trigger, '~/summary', self._on_summary)
-            # Diagnostics on wall time: they must keep coming when /clock stops.
-            self.create_timer(1.0, self._publish_diagnostics,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            # Diagnostics and the batch flush on wall time: they must keep
+            # coming when /clock stops.
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+            self.create_timer(FLUSH_PERIOD, self._on_flush_timer, clock=steady)
             self._last_summary: Optional[Any] = None
             self.get_logger().info(
                 f'analyzer ready: rerun={self._rerun}, noise floor max('
@@ -195,31 +252,15 @@ def _node_class() -> type:
         # -- parameters ---------------------------------------------------
 
         def _declare(self) -> None:
-            def fdesc(text: str, lo: float, hi: float) -> Any:
-                return ParameterDescriptor(
-                    description=text, floating_point_range=[
-                        FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
-            specs = [
-                ('rerun', 'off', ParameterDescriptor(
-                    description="Rerun logging: 'off' | 'file' (rerun_path) | 'grpc' "
-                                '(rerun_url); read-only', read_only=True)),
-                ('rerun_path', DEFAULT_RERUN_PATH, ParameterDescriptor(
-                    description='.rrd file written when rerun=file; read-only',
-                    read_only=True)),
-                ('rerun_url', DEFAULT_RERUN_URL, ParameterDescriptor(
-                    description='Rerun gRPC URL used when rerun=grpc; read-only',
-                    read_only=True)),
-                ('noise_floor', REL_FLOOR, fdesc(
-                    'relative noise floor [-]: an error is used only if |error| > '
-                    'max(abs_noise_floor, noise_floor * theta_dot_eq)', *REL_FLOOR_RANGE)),
-                ('abs_noise_floor', ABS_FLOOR, fdesc(
-                    'absolute noise floor [rad/s] of errors and rate differences',
-                    *ABS_FLOOR_RANGE)),
-            ]
             values = {}
-            for name, default, desc in specs:
+            for spec in PARAMETERS:
+                desc = spec.descriptor()
+                desc.read_only = spec.takes_effect == 'start-up'
+                if desc.read_only:
+                    desc.description += '; read-only'
                 try:
-                    values[name] = self.declare_parameter(name, default, desc).value
+                    values[spec.name] = self.declare_parameter(
+                        spec.name, spec.default, desc).value
                 except (InvalidParameterValueException,
                         InvalidParameterTypeException) as exc:
                     raise StartupError(_one_line(exc)) from None
@@ -233,16 +274,20 @@ def _node_class() -> type:
             self._rerun_url = values['rerun_url']
             self._rel_floor = float(values['noise_floor'])
             self._abs_floor = float(values['abs_noise_floor'])
+            self._energy_rate = float(values['energy_publish_rate'])
 
         def _on_set_parameters(self, params: List[Any]) -> Any:
             # The descriptor ranges are already enforced by rclpy; the floors
             # apply from the next impact on (no re-analysis of the past).
             rel, abs_ = self._rel_floor, self._abs_floor
+            rate = self._energy_rate
             for p in params:
                 if p.name == 'noise_floor':
                     rel = float(p.value)
                 elif p.name == 'abs_noise_floor':
                     abs_ = float(p.value)
+                elif p.name == 'energy_publish_rate':
+                    rate = float(p.value)
             if not (math.isfinite(rel) and REL_FLOOR_RANGE[0] <= rel <= REL_FLOOR_RANGE[1]):
                 return SetParametersResult(
                     successful=False, reason=f'noise_floor must be in [0, 1e-3], got {rel!r}')
@@ -250,7 +295,14 @@ def _node_class() -> type:
                 return SetParametersResult(
                     successful=False,
                     reason=f'abs_noise_floor must be in (0, 1] rad/s, got {abs_!r}')
+            if not (math.isfinite(rate)
+                    and ENERGY_RATE_RANGE[0] <= rate <= ENERGY_RATE_RANGE[1]):
+                return SetParametersResult(
+                    successful=False, reason=f'energy_publish_rate must be in '
+                    f'[0, {ENERGY_RATE_RANGE[1]:g}] Hz (0 = every sample), got {rate!r}')
             self._rel_floor, self._abs_floor = rel, abs_
+            self._energy_rate = rate
+            self._energy_due = 0.0
             self._pipeline.analyzer.rel_floor = rel
             self._pipeline.analyzer.abs_floor = abs_
             return SetParametersResult(successful=True)
@@ -266,15 +318,78 @@ def _node_class() -> type:
                 self._pubs[name].publish(Float64(data=float(value)))
 
         def _on_joint_state(self, msg: Any) -> None:
-            sample = rm.parse_joint_state(msg)
-            if sample is None:
+            """Append one sample to the batch buffer (the per-message work is kept minimal)."""
+            names = msg.name
+            if len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1:
+                # The simulator's layout (ros_messages.build_joint_state): no list copies.
+                stamp = msg.header.stamp
+                pos = msg.position
+                self._buf_t.append(rm.stamp_to_seconds(stamp))
+                self._buf_theta.append(pos[0])
+                self._buf_wheel.append(pos[1] if names[1] == WHEEL else math.nan)
+                self._buf_theta_dot.append(msg.velocity[0])
+            else:
+                sample = rm.parse_joint_state(msg)
+                if sample is None:
+                    return
+                for buf, value in zip(self._buffers(), sample):
+                    buf.append(value)
+            self._received += 1
+            if len(self._buf_t) >= MAX_BATCH:
+                self._flush()
+
+        def _buffers(self) -> Tuple[List[float], ...]:
+            return self._buf_t, self._buf_theta, self._buf_wheel, self._buf_theta_dot
+
+        def _clear_buffer(self) -> None:
+            self._buf_t: List[float] = []
+            self._buf_theta: List[float] = []
+            self._buf_wheel: List[float] = []
+            self._buf_theta_dot: List[float] = []
+
+        def _flush(self, publish: bool = True) -> None:
+            """
+            Run the buffered samples through the pipeline in one batch.
+
+            Publishes every sample's energies when energy_publish_rate is 0
+            (and ``publish``); otherwise keeps the latest for the flush timer.
+            """
+            if not self._buf_t:
                 return
-            out = self._pipeline.on_joint_state(*sample)
-            if out is not None:
-                self._publish('energy_linearized', out['energy_linearized'])
-                self._publish('energy_kinetic', out['kinetic'])
+            t, theta, wheel, theta_dot = (np.array(b, dtype=float) for b in self._buffers())
+            self._clear_buffer()
+            out = self._pipeline.on_joint_state(t, theta, wheel, theta_dot)
+            if out is None:
+                return  # no parameters known yet (no impact, no status)
+            self._analysed += len(t)
+            e_lin, kin = out['energy_linearized'], out['kinetic']
+            if not publish:
+                return
+            if self._energy_rate == 0.0:
+                for e, k in zip(e_lin.tolist(), kin.tolist()):
+                    self._publish_energy_pair(e, k)
+            else:
+                self._latest = (float(e_lin[-1]), float(kin[-1]))
+
+        def _publish_energy_pair(self, e_lin: float, kinetic: float) -> None:
+            self._publish('energy_linearized', e_lin)
+            self._publish('energy_kinetic', kinetic)
+            self._energy_published += 1
+
+        def _on_flush_timer(self) -> None:
+            """Flush the batch; publish the latest energies if one is due (wall-time rate)."""
+            self._flush()
+            if self._latest is None or self._energy_rate == 0.0:
+                return
+            now = time.monotonic()
+            if now >= self._energy_due:
+                self._publish_energy_pair(*self._latest)
+                self._latest = None
+                # No catch-up burst after a quiet spell: the next one is due a period later.
+                self._energy_due = max(self._energy_due + 1.0 / self._energy_rate, now)
 
         def _on_impact(self, msg: Any) -> None:
+            self._flush()  # the earlier samples first: same results as per-message
             try:
                 record = rm.parse_impact(msg)
             except rm.MessageFormatError as exc:
@@ -309,9 +424,12 @@ def _node_class() -> type:
             self._last_summary = status
 
         def _on_status(self, msg: Any) -> None:
+            self._flush()
             self._pipeline.on_status(rm.parse_status(msg))
 
         def _on_reset(self, request: Any, response: Any) -> Any:
+            self._flush()
+            self._latest = None
             n = self._pipeline.impacts
             segments = self._pipeline.analyzer.segments
             self._pipeline.reset()
@@ -336,11 +454,24 @@ def _node_class() -> type:
                                         message='no impact analysed yet',
                                         hardware_id='rimless_ros')
                 array.status = [idle]
+            counters = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                        name='rimless analyzer joint states',
+                                        message=f'{self._analysed} samples analysed',
+                                        hardware_id='rimless_ros')
+            counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
+                ('received', self._received), ('analysed', self._analysed),
+                ('buffered', len(self._buf_t)),
+                ('energy_messages', self._energy_published),
+                ('energy_publish_rate', repr(self._energy_rate)))]
+            array.status.append(counters)
             self._diag_pub.publish(array)
 
         def close(self) -> None:
-            """Close the sink (called at shutdown)."""
-            self._pipeline.close()
+            """Analyse the buffered samples and close the sink (called at shutdown)."""
+            try:
+                self._flush(publish=False)  # the context may be shut down already
+            finally:
+                self._pipeline.close()
 
     return AnalyzerNode
 

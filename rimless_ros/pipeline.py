@@ -132,7 +132,10 @@ class AnalysisPipeline:
 
         Scalars or equal-length arrays (sim time t [s], theta [rad], wheel
         rotation [rad], theta_dot [rad/s]).  Returns None if no parameters are
-        known yet (no impact, no status).
+        known yet (no impact, no status).  A batch gives the same values as its
+        samples fed one by one (the analyzer node batches; bag replay does not):
+        the parameters are looked up per sample time, in O(log n) per batch when
+        the batch lies inside one stance.
         """
         if np.ndim(t) == 0:
             params = self.params_at(float(t))
@@ -143,20 +146,40 @@ class AnalysisPipeline:
             t_arr = np.asarray(t, dtype=float)
             th = np.asarray(theta, dtype=float)
             v = np.asarray(theta_dot, dtype=float)
-            groups: Dict[int, List[int]] = {}
-            keys = {}
-            for i, ti in enumerate(t_arr):
-                p = self.params_at(float(ti))
-                if p is None:
-                    return None
-                keys.setdefault(id(p), p)
-                groups.setdefault(id(p), []).append(i)
-            out = {}
-            for pid, idx in groups.items():
-                part = energies(keys[pid], th[idx], v[idx])
-                for name, val in part.items():
-                    out.setdefault(name, np.full(t_arr.shape, math.nan))[idx] = val
+            if t_arr.size == 0:
+                return None
+            first = self.params_at(float(t_arr.min()))
+            if first is None:
+                return None
+            if self._one_interval(t_arr):
+                # The usual batch: all samples inside one stance (O(log n)).
+                out = energies(first, th, v)
+            else:
+                out = self._energies_grouped(t_arr, th, v)
         self._sink_call('log_joint_states', t, theta, wheel_rotation, theta_dot, out)
+        return out
+
+    def _one_interval(self, t_arr: np.ndarray) -> bool:
+        """Return whether all times lie between the same two known impacts."""
+        if not self._times:
+            return True
+        lo = bisect.bisect_right(self._times, float(t_arr.min()))
+        return lo == bisect.bisect_right(self._times, float(t_arr.max()))
+
+    def _energies_grouped(self, t_arr: np.ndarray, th: np.ndarray,
+                          v: np.ndarray) -> Dict[str, Any]:
+        """Return the energies of samples that span impacts, per stance parameters."""
+        groups: Dict[int, List[int]] = {}
+        keys = {}
+        for i, ti in enumerate(t_arr.tolist()):
+            p = self.params_at(ti)
+            keys.setdefault(id(p), p)
+            groups.setdefault(id(p), []).append(i)
+        out: Dict[str, Any] = {}
+        for pid, idx in groups.items():
+            part = energies(keys[pid], th[idx], v[idx])
+            for name, val in part.items():
+                out.setdefault(name, np.full(t_arr.shape, math.nan))[idx] = val
         return out
 
     def on_impact(self, record: Any) -> Optional[ImpactAnalysis]:

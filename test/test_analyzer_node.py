@@ -153,7 +153,8 @@ def test_analyzer_matches_closed_forms(harness, run):
     c = math.cos(p.alpha)
     v_eq = theory.theta_dot_minus_eq(p, MODEL)
     t_star = theory.step_period(p, MODEL)
-    with start_analyzer() as proc:
+    # energy_publish_rate 0: one energy message per joint-state sample.
+    with start_analyzer(params={'energy_publish_rate': 0.0}) as proc:
         harness.wait_for_analyzer('analyzer')
         harness.publish_status(p)
         # Joint states of stance 3 (fully inside it): E(x) is constant (eq. 3.03).
@@ -164,7 +165,8 @@ def test_analyzer_matches_closed_forms(harness, run):
         for t in samples:
             th, v = (float(x) for x in st.sample(t))
             harness.joint_pub.publish(rm.build_joint_state(t, th, th, v))
-        harness.tn.spin_until(lambda: len(harness.values['energy_linearized']) >= 11,
+        harness.tn.spin_until(lambda: len(harness.values['energy_linearized']) >= 11
+                              and len(harness.values['energy_kinetic']) >= 11,
                               TIMEOUT, 'energy samples')
         assert proc.poll() is None, proc.output()
         check_estimates(harness, p, v_eq)
@@ -177,16 +179,72 @@ def test_analyzer_matches_closed_forms(harness, run):
         assert errors == pytest.approx([i.theta_dot_minus - v_eq for i in impacts],
                                        abs=1e-12)
         e_lin = [m.data for m in harness.values['energy_linearized']]
+        assert len(e_lin) == 11
         e_ref = float(theory.linearized_energy(p, st.theta0, st.theta_dot0))
         assert max(abs(e - e_ref) for e in e_lin) <= 1e-12 * p.p_max
         k = [m.data for m in harness.values['energy_kinetic']]
-        assert k[0] == pytest.approx(0.5 * float(st.sample(samples[0])[1]) ** 2, rel=1e-12)
+        # K = m l^2 theta_dot^2 / 2 (eq. 3.005), m = l = 1, sample by sample, in order.
+        assert k == pytest.approx([0.5 * float(st.sample(t)[1]) ** 2 for t in samples],
+                                  rel=1e-12)
         last = kv(harness.summaries[-1])
         assert float(last['r_bar_theory']) == pytest.approx(c, abs=1e-15)
         assert float(last['eigenvalue_theory']) == pytest.approx(c * c, abs=1e-15)
         assert float(last['theta_dot_minus_eq']) == pytest.approx(v_eq, rel=1e-15)
         assert float(last['t_star']) == pytest.approx(t_star, rel=1e-15)
         assert 'noise_floor' in last and last['segment'] == '0'
+        assert_clean_exit(proc, signal.SIGINT)
+
+
+def joint_state_counters(harness, node_name):
+    """Return the analyzer's joint-state counters from its next /diagnostics message."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    got = []
+    sub = harness.tn.node.create_subscription(
+        DiagnosticArray, rm.TOPIC_DIAGNOSTICS,
+        lambda m: got.extend(kv(s) for s in m.status
+                             if s.name == 'rimless analyzer joint states'), 10)
+    try:
+        harness.tn.spin_until(lambda: got, TIMEOUT, f'{node_name} /diagnostics')
+    finally:
+        harness.tn.node.destroy_subscription(sub)
+    return got[-1]
+
+
+def test_energy_topics_publish_the_latest_sample(harness, run):
+    """Default energy_publish_rate: decimated plot topics, every sample analysed."""
+    p, impacts, stances = run
+    st = stances[3]
+    samples = [st.t0 + (k + 1) * st.duration / 41 for k in range(40)]
+    with start_analyzer('analyzer_rate') as proc:
+        harness.wait_for_analyzer('analyzer_rate')
+        harness.publish_status(p)
+        harness.publish_impacts(impacts[:5], p)
+        harness.wait_summary_step(5)
+        for t in samples:
+            th, v = (float(x) for x in st.sample(t))
+            harness.joint_pub.publish(rm.build_joint_state(t, th, th, v))
+        # The latest sample's K (eq. 3.005) is published once the batch is flushed.
+        k_last = 0.5 * float(st.sample(samples[-1])[1]) ** 2
+        harness.tn.spin_until(
+            lambda: harness.values['energy_kinetic'] and abs(
+                harness.values['energy_kinetic'][-1].data - k_last) <= 1e-12 * k_last,
+            TIMEOUT, 'the energy of the last sample')
+        k_all = {0.5 * float(st.sample(t)[1]) ** 2 for t in samples}
+        k_pub = [m.data for m in harness.values['energy_kinetic']]
+        assert 1 <= len(k_pub) <= len(samples)
+        assert all(min(abs(k - ref) for ref in k_all) <= 1e-12 * k_last for k in k_pub)
+        e_ref = float(theory.linearized_energy(p, st.theta0, st.theta_dot0))
+        e_pub = [m.data for m in harness.values['energy_linearized']]
+        assert max(abs(e - e_ref) for e in e_pub) <= 1e-12 * p.p_max
+        counters = joint_state_counters(harness, 'analyzer_rate')
+        assert counters['received'] == counters['analysed'] == str(len(samples))
+        assert counters['energy_messages'] == str(len(k_pub))
+        # A bad rate is rejected with its range; nothing changes.
+        res = ros_helpers.set_parameters(harness.tn, 'analyzer_rate',
+                                         {'energy_publish_rate': -1.0})
+        assert not res[0].successful and 'energy_publish_rate' in res[0].reason
+        got = ros_helpers.get_parameters(harness.tn, 'analyzer_rate', ['energy_publish_rate'])
+        assert got == {'energy_publish_rate': 100.0}
         assert_clean_exit(proc, signal.SIGINT)
 
 

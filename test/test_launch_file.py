@@ -9,7 +9,7 @@ parameters the nodes declare.
 import ast
 import os
 
-from rimless_ros import ros_params
+from rimless_ros import analyzer_node, ros_params
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,14 +35,9 @@ def console_scripts():
 
 
 def analyzer_parameters():
-    """Return the names the analyzer declares (first items of its ``specs`` tuples)."""
-    names = set()
-    for node in ast.walk(_parse(os.path.join(ROOT, 'rimless_ros', 'analyzer_node.py'))):
-        if isinstance(node, ast.Assign) and any(
-                isinstance(t, ast.Name) and t.id == 'specs' for t in node.targets):
-            for elt in node.value.elts:
-                names.add(ast.literal_eval(elt.elts[0]))
-    assert names, 'analyzer_node.py declares no parameters (specs list not found)'
+    """Return the names the analyzer declares (its ``analyzer_node.PARAMETERS`` table)."""
+    names = {p.name for p in analyzer_node.PARAMETERS}
+    assert names, 'analyzer_node.PARAMETERS is empty'
     return names
 
 
