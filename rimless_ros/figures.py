@@ -524,9 +524,12 @@ def caption(key: str, params: WheelParams, steps: int) -> str:
             f'phi = {params.phi:.3g} rad**, m = {params.mass:g} kg, '
             f'l = {params.leg_length:g} m, g = {params.gravity:g} m/s^2; '
             f'{steps} steps in Figs. 4-5.\n\n')
+
+    def md(text: str) -> str:
+        return text.replace('*', '\\*')  # T* is not emphasis
     if key == 'all':
-        return head + '\n\n'.join(f'**{TITLES[k]}**: {CAPTIONS[k]}' for k in FIGURES)
-    return head + f'**{TITLES[key]}**\n\n{CAPTIONS[key]}'
+        return head + '\n\n'.join(f'**{md(TITLES[k])}**: {md(CAPTIONS[k])}' for k in FIGURES)
+    return head + f'**{md(TITLES[key])}**\n\n{md(CAPTIONS[key])}'
 
 
 def figure_view(name: str, params: WheelParams) -> rrb.View:
@@ -612,10 +615,17 @@ def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300
     check_unshare()
     if os.path.exists(png):
         os.remove(png)
+    # The recording is piped on stdin ('-'): a file path is served through the
+    # viewer's catalog, which loads chunks lazily, and the screenshot would be
+    # taken before they arrive; a stream is ingested completely first.
     cmd = ['unshare', '-n', sys.executable, '-m', 'rerun', '--headless', '--bind', '127.0.0.1',
-           '--window-size', size, '--screenshot-to', png, rrd]
+           '--window-size', size, '--screenshot-to', os.path.abspath(png), '-']
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        with open(rrd, 'rb') as stdin:
+            proc = subprocess.run(cmd, stdin=stdin, capture_output=True, text=True,
+                                  timeout=timeout)
+    except OSError as exc:
+        raise ScreenshotError(f'cannot read {rrd}: {exc.strerror}') from None
     except subprocess.TimeoutExpired:
         raise ScreenshotError(f'the headless viewer did not finish within {timeout:g} s') \
             from None

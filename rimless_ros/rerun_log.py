@@ -35,8 +35,9 @@ Entities (x horizontal downhill, z up; Rerun's 2D views point y down, so the
 
 Joint states are buffered in numpy arrays and sent in batches with
 :meth:`rerun.RecordingStream.send_columns` (a few microseconds per sample
-amortized, see ``bench/bench_rerun.py``).  An impact flushes the buffer
-first, so every sample is drawn with the foot of its own stance; an impact
+amortized, see ``bench/bench_rerun.py``; in grpc mode also at least every
+:data:`GRPC_MAX_LATENCY` s).  Each sample is drawn with the foot of the
+stance it belongs to, looked up by its time among the impacts; an impact
 that arrives after samples later than it were already sent re-sends the
 geometry of those samples with the corrected foot (the later row wins in
 Rerun's latest-at queries).
@@ -54,6 +55,7 @@ from __future__ import annotations
 import atexit
 import math
 import os
+import time
 from typing import Any, Dict, List, Optional
 import weakref
 
@@ -69,8 +71,12 @@ from rimless_ros.params import ParameterError, WheelParams
 MODES = ('off', 'file', 'grpc')
 DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
 DEFAULT_BATCH_SIZE = 512
+GRPC_MAX_LATENCY = 0.1
+"""Longest wall time [s] a joint-state sample waits in the buffer in grpc mode."""
 HUB_PATH_POINTS_PER_STANCE = 16
 """Hub-path points kept per stance (the arc is smooth; more only costs file size)."""
+MAX_SEGMENTS = 256
+"""Stances remembered for looking up the foot of buffered or re-sent samples."""
 RESEND_WINDOW = 1024
 """Samples kept after sending, to redraw them when an impact record arrives late."""
 HUB_PATH_STANCES = 64
@@ -200,6 +206,10 @@ class RerunLogger:
             raise ValueError(f'batch_size must be an integer >= 1, got {batch_size!r}')
         self.mode = mode
         self.batch_size = batch_size
+        # A live viewer should not wait for a full batch: flush at least every
+        # max_latency seconds of wall time (grpc only; files need no latency bound).
+        self.max_latency: Optional[float] = GRPC_MAX_LATENCY if mode == 'grpc' else None
+        self._last_flush = time.monotonic()
         self.closed = False
         self._rec: Optional[rr.RecordingStream] = None
         if mode == 'off':
@@ -299,7 +309,9 @@ class RerunLogger:
                         buf = self._buf_energy[key] = np.full(self.batch_size, np.nan)
                     buf[k] = value
             self._count = k + 1
-            if self._count >= self.batch_size:
+            if self._count >= self.batch_size or (
+                    self.max_latency is not None
+                    and time.monotonic() - self._last_flush >= self.max_latency):
                 self.flush()
             return
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -307,11 +319,30 @@ class RerunLogger:
                 for v in (theta, wheel_rotation, theta_dot)]
         extra = {key: np.broadcast_to(np.asarray(v, dtype=float), t.shape)
                  for key, v in (energies or {}).items()}
-        self.flush()
-        for start in range(0, len(t), self.batch_size):
-            sl = slice(start, start + self.batch_size)
-            self._send_samples(t[sl], cols[0][sl], cols[1][sl], cols[2][sl],
-                               {key: v[sl] for key, v in extra.items()})
+        # Copy into the buffer (vectorized), so that callers that batch small
+        # arrays (the analyzer node every 10 ms) still get large chunks.
+        start = 0
+        while start < len(t):
+            k = self._count
+            take = min(self.batch_size - k, len(t) - start)
+            src = slice(start, start + take)
+            dst = slice(k, k + take)
+            self._buf_t[dst] = t[src]
+            self._buf_theta[dst] = cols[0][src]
+            self._buf_wheel[dst] = cols[1][src]
+            self._buf_theta_dot[dst] = cols[2][src]
+            for key, value in extra.items():
+                buf = self._buf_energy.get(key)
+                if buf is None:
+                    buf = self._buf_energy[key] = np.full(self.batch_size, np.nan)
+                buf[dst] = value[src]
+            self._count = k + take
+            start += take
+            if self._count >= self.batch_size:
+                self.flush()
+        if self.max_latency is not None and (
+                time.monotonic() - self._last_flush >= self.max_latency):
+            self.flush()
 
     def log_impact(self, record: Any, analysis: Any = None) -> None:
         """
@@ -326,7 +357,6 @@ class RerunLogger:
         """
         if self._rec is None or self.closed:
             return
-        self.flush()
         rec = self._rec
         impact = record.impact
         run_id = str(record.run_id)
@@ -334,6 +364,8 @@ class RerunLogger:
         params_next = record.params_next
         model = record.model
         if run_id != self._run_id or not self._segments:
+            # Buffered samples belong to the previous run (or to no known stance).
+            self.flush()
             if self._run_id is not None:
                 self.log_event(impact.time, f'new run {run_id} (reset or restart)', 'WARN')
             self._run_id = run_id
@@ -349,7 +381,9 @@ class RerunLogger:
         self._close_hub_arc(seg, impact)
         self._segments.append(_Segment(impact.time, foot_x, foot_z, params_next, impact.step,
                                        model, impact.theta_plus))
-        del self._segments[:-4]
+        # Buffered samples find their stance by time, so no flush is needed here;
+        # keep enough stances for the buffer and the late-impact redraw window.
+        del self._segments[:-MAX_SEGMENTS]
         self._params = params_next
         rec.set_time('sim_time', duration=self._time_or_last(impact.time))
         rec.set_time('step', sequence=impact.step)
@@ -387,7 +421,7 @@ class RerunLogger:
             self.flush()
             model = str(status.get('model') or self._model)
             step = _int_or(status.get('step'), 0)
-            if step == 0:
+            if step == 0 or not self._segments:
                 self._run_id = str(run_id)
                 self._params, self._model = params, model
                 self._start_run(params, model, 0.0, 0)
@@ -424,6 +458,8 @@ class RerunLogger:
             return
         n = self._count
         self._count = 0
+        if self.max_latency is not None:
+            self._last_flush = time.monotonic()
         energies = {key: buf[:n].copy() for key, buf in self._buf_energy.items()}
         for buf in self._buf_energy.values():
             buf[:n] = np.nan
