@@ -14,7 +14,9 @@ Entities (x horizontal downhill, z up; Rerun's 2D views point y down, so the
 2D entities hold (x, -z)):
 
 * ``/world/ground``, ``/world/wheel/{spokes,stance_leg,marker_spoke,hub,foot}``,
-  ``/world/hub_path``: the wheel walking down the slope.  The stance foot
+  ``/world/hub_path``: the wheel walking down the slope; ``/world/hub_frame``
+  is a transform to the hub, the origin of the close-up view that follows
+  the wheel.  The stance foot
   moves only at impacts (:func:`rimless_ros.model.next_foot`); the hub is
   foot + l (sin(theta), cos(theta)); spoke k points from the hub along
   -(sin(theta - k alpha), cos(theta - k alpha)), k = 0..n-1, n = round(2 pi /
@@ -651,6 +653,10 @@ class RerunLogger:
                          columns=rr.LineStrips2D.columns(strips=strips_array(marker)))
         rec.send_columns('world/wheel/hub', indexes=times,
                          columns=rr.Points2D.columns(positions=hub))
+        # A frame at the hub: the close-up view uses it as its origin, so it
+        # follows the wheel down the slope.
+        rec.send_columns('world/hub_frame', indexes=times, columns=rr.Transform3D.columns(
+            translation=np.column_stack([hub, np.zeros(rows)])))
         rec.send_columns('world/wheel/foot', indexes=times,
                          columns=rr.Points2D.columns(positions=to_view(foot_x, foot_z)))
 
@@ -806,17 +812,23 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
         return rrb.ScalarAxis(range=ranges[key], zoom_lock=False) if key in ranges else None
     trail = rrb.VisibleTimeRange('sim_time', start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    ell = params.leg_length if params is not None else 1.0
     left = rrb.Vertical(
-        rrb.Spatial2DView(origin='/world', name='rimless wheel on the slope (x downhill, z up)',
-                          background=(255, 255, 255)),
+        rrb.Spatial2DView(origin='/world/hub_frame', contents='/world/**',
+                          name='rimless wheel, following the hub (x downhill, z up)',
+                          background=(255, 255, 255),
+                          visual_bounds=rrb.VisualBounds2D(x_range=(-2.6 * ell, 2.6 * ell),
+                                                           y_range=(-1.5 * ell, 1.6 * ell))),
         rrb.Horizontal(
+            rrb.Spatial2DView(origin='/world', name='the whole walk',
+                              background=(255, 255, 255)),
             rrb.Spatial2DView(origin='/phase', name='phase portrait (theta, theta_dot/omega)',
                               time_ranges=[trail], background=(255, 255, 255),
                               visual_bounds=rrb.VisualBounds2D(
                                   x_range=ranges['phase_x'], y_range=ranges['phase_y'])
                               if ranges else None),
             rrb.TextLogView(origin='/events', name='events'),
-            column_shares=[1, 1]),
+            column_shares=[1, 1, 1]),
         row_shares=[3, 2])
     right = rrb.Vertical(
         rrb.TimeSeriesView(origin='/plots/angle', name='theta [rad], theta_dot [rad/s]',
