@@ -112,7 +112,7 @@ def main() -> int:
         base = bench_per_sample(base_path, data)
         base_size = os.path.getsize(base_path)
         rows.append(('rr.log per sample (baseline)', base, base_size))
-        for batch in (64, 512, 4096):
+        for batch in (64, 512, 2048, 8192):
             path = os.path.join(tmp, f'batch{batch}.rrd')
             seconds = bench_logger(path, data, batch)
             rows.append((f'RerunLogger batch_size={batch}', seconds, os.path.getsize(path)))

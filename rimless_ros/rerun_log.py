@@ -72,7 +72,7 @@ from rimless_ros.params import ParameterError, WheelParams
 
 MODES = ('off', 'file', 'grpc')
 DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
-DEFAULT_BATCH_SIZE = 512
+DEFAULT_BATCH_SIZE = 2048
 GRPC_MAX_LATENCY = 0.1
 """Longest wall time [s] a joint-state sample waits in the buffer in grpc mode."""
 HUB_PATH_POINTS_PER_STANCE = 16
