@@ -2,13 +2,23 @@
 ROS benchmark of the simulator -> analyzer pipeline (a script, not a test).
 
 1. Throughput at max speed (real_time_factor 0): /joint_states samples the
-   analyzer processed per second (counted on its per-sample output
-   /rimless/analysis/energy_kinetic), next to a raw rclpy JointState
-   publisher -> subscriber pair (separate processes) measured in the same
-   run; the ratio, and the impacts the analyzer lost (must be 0).
+   analyzer analysed per second (its 'analysed' counter on /diagnostics,
+   read once it has drained, over the wall time between resume and pause),
+   next to a raw rclpy JointState publisher -> subscriber pair (separate
+   processes) measured in the same run; the ratio, the share of published
+   samples the analyzer received, and the impacts it lost (must be 0).
 2. Real time (publish_rate 200 Hz, real_time_factor 1): CPU share of each
-   node (/proc/<pid>/stat utime + stime over wall time) and the jitter of the
-   stamps (receive wall time minus sim-time stamp, offset removed).
+   node (/proc/<pid>/stat utime + stime over wall time) and the stamp error:
+   lag = receive time (time.monotonic() in this process) - header.stamp (sim
+   time) of the same sample; its median is the constant offset (clock origin
+   + transport latency) and is removed.  std is taken around the mean, p99/max
+   of |lag - median|; drift = median lag of the last 50 samples minus that of
+   the first 50 (sim time falling behind wall time shows as positive drift).
+   The lag includes this process's own receive path (DDS + executor), so it
+   bounds the simulator's timing error from above.
+
+The load average (1 min) is printed before and after: other processes on the
+machine inflate the jitter.
 
 Run: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_ros.py
 """
@@ -140,21 +150,27 @@ def start_pipeline(sim_params):
     return sim, ana
 
 
+COUNTERS = 'rimless analyzer joint states'
+"""Name of the analyzer's /diagnostics status with its joint-state counters."""
+
+
 def measure_pipeline_max(b, duration, burst):
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from std_msgs.msg import Float64
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from std_srvs.srv import SetBool, Trigger
     sim, ana = start_pipeline({'real_time_factor': 0.0, 'burst_limit': burst})
     try:
-        got = {'n': 0, 'status': None}
-        sub = b.node.create_subscription(
-            Float64, wire.ANALYSIS_PREFIX + 'energy_kinetic',
-            lambda m: got.__setitem__('n', got['n'] + 1), 100)
+        got = {'counters': [], 'status': None}
+
+        def on_diag(msg):
+            for s in msg.status:
+                if s.name == COUNTERS:
+                    got['counters'].append({kv.key: kv.value for kv in s.values})
+        sub = b.node.create_subscription(DiagnosticArray, wire.TOPIC_DIAGNOSTICS, on_diag, 10)
         from rimless_ros.simulator_node import qos_profiles
         st = b.node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
                                         lambda m: got.__setitem__('status', wire.parse_status(m)),
                                         qos_profiles()['status'])
-        b.spin_until(lambda: sub.get_publisher_count() >= 1 and st.get_publisher_count() >= 1
+        b.spin_until(lambda: got['counters'] and st.get_publisher_count() >= 1
                      and b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1,
                      TIMEOUT, 'pipeline')
         pause = b.node.create_client(SetBool, '/simulator/pause')
@@ -163,11 +179,10 @@ def measure_pipeline_max(b, duration, burst):
         t0 = time.monotonic()
         c0 = {p.name: cpu_seconds(p.pid) for p in (sim, ana)}
         b.spin_until(lambda: time.monotonic() > t0 + duration, duration + 5, 'run')
-        n_recv = got['n']
-        wall = time.monotonic() - t0
-        cpu = {k: (cpu_seconds(p.pid) - c0[k]) / wall for k, p in
+        cpu = {k: (cpu_seconds(p.pid) - c0[k]) / (time.monotonic() - t0) for k, p in
                (('rimless_simulator', sim), ('rimless_analyzer', ana))}
         b.call(pause, SetBool.Request(data=True))
+        wall = time.monotonic() - t0
         b.spin_until(lambda: got['status'] and got['status']['paused'] == 'True', TIMEOUT,
                      'paused')
         steps = int(got['status']['step'])
@@ -183,10 +198,17 @@ def measure_pipeline_max(b, duration, burst):
                 break
             poll_end = time.monotonic() + 0.2
             b.spin_until(lambda: time.monotonic() > poll_end, 1.0, 'poll')
+        # Paused: the counters stop; two equal ones in a row (1 Hz) are final.
+        n0 = len(got['counters'])
+        b.spin_until(lambda: len(got['counters']) >= n0 + 2
+                     and got['counters'][-1] == got['counters'][-2], TIMEOUT, 'counters')
+        counters = got['counters'][-1]
         published = round(sim_time * 100.0) + 1
         b.node.destroy_subscription(sub)
         b.node.destroy_subscription(st)
-        return {'received_rate': n_recv / wall, 'published': published,
+        return {'received_rate': int(counters['analysed']) / wall, 'published': published,
+                'received_share': int(counters['received']) / published,
+                'energy_rate': int(counters['energy_messages']) / wall,
                 'published_rate': published / wall, 'steps': steps, 'analysed': analysed,
                 'lost': steps - analysed, 'gaps': gaps, 'cpu': cpu}
     finally:
@@ -238,6 +260,7 @@ def main():
         return raw_publisher(args.duration)
     if args.raw_sub:
         return raw_subscriber(args.duration)
+    load_before = os.getloadavg()[0]
     raw = measure_raw(args.duration)
     b = Bench()
     try:
@@ -246,13 +269,18 @@ def main():
         rt = measure_real_time(b, args.duration)
     finally:
         b.close()
+    load_after = os.getloadavg()[0]
+    print(f'load average (1 min; {os.cpu_count()} cores): {load_before:.2f} before, '
+          f'{load_after:.2f} after')
     print(f'raw rclpy JointState pub -> sub: {raw["rate"]:.0f} msg/s received')
     print('| burst_limit | sim published [msg/s] | analyzer processed [msg/s] | ratio to raw '
-          '| impacts | lost | sim CPU | analyzer CPU |')
-    print('|---|---|---|---|---|---|---|---|')
+          '| received / published | energy msgs [msg/s] | impacts | lost | sim CPU '
+          '| analyzer CPU |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
     for burst, r in rows:
         print(f'| {burst} | {r["published_rate"]:.0f} | {r["received_rate"]:.0f} | '
-              f'{r["received_rate"] / raw["rate"]:.2f} | {r["steps"]} | {r["lost"]} '
+              f'{r["received_rate"] / raw["rate"]:.2f} | {r["received_share"]:.3f} | '
+              f'{r["energy_rate"]:.0f} | {r["steps"]} | {r["lost"]} '
               f'(gaps {r["gaps"]}) | {r["cpu"]["rimless_simulator"]:.0%} | '
               f'{r["cpu"]["rimless_analyzer"]:.0%} |')
     print()

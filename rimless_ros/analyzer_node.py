@@ -19,14 +19,18 @@ depth 1000: a late or restarted analyzer gets the recent impacts) and
   next to the closed forms, key by key; ``/diagnostics`` at 1 Hz (wall time).
 
 Joint states.  The ``/joint_states`` callback only appends (t, theta,
-wheel_rotation, theta_dot) to a buffer; the buffer goes through the pipeline
-in one vectorized batch (energies, Rerun log) every :data:`FLUSH_PERIOD` s of
-wall time, when it holds :data:`MAX_BATCH` samples, and before every impact,
-status, reset and at shutdown.  Flushing before an impact or status keeps the
-results identical to per-message processing in arrival order (the pipeline's
-state changes only there), so bag replay still equals live analysis.  Every
-received sample enters the analysis and the Rerun log; only the plot topics
-are decimated.  Impacts stay per message (lossless, in order).
+wheel_rotation, theta_dot) to a buffer, and takes every sample already queued
+behind it in the same call (rclpy's executor costs a whole wait-set cycle
+per message).  The buffer goes through the pipeline in one vectorized batch
+(energies, Rerun log) every :data:`FLUSH_PERIOD` s of wall time, when it
+holds :data:`MAX_BATCH` samples, before every status, reset and at shutdown;
+an impact first flushes the samples at t <= its time, and the later ones stay
+buffered until after it.  So every sample is analysed (and drawn) with the
+stance it belongs to whatever the arrival order across topics, and the
+results equal those of per-message processing and of bag replay (the
+pipeline looks parameters up by sample time).  Every received sample enters
+the analysis and the Rerun log; only the two energy plot topics are
+decimated.  Impacts stay per message (lossless, in order).
 
 Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
 ``rerun_path``, ``rerun_url``, ``noise_floor`` (relative),
@@ -230,9 +234,9 @@ def _node_class() -> type:
             self._diag_pub = self.create_publisher(DiagnosticArray, rm.TOPIC_DIAGNOSTICS, 10)
             latched = {'reliability': ReliabilityPolicy.RELIABLE,
                        'durability': DurabilityPolicy.TRANSIENT_LOCAL}
-            self.create_subscription(JointState, rm.TOPIC_JOINT_STATES, self._on_joint_state,
-                                     QoSProfile(depth=100,
-                                                reliability=ReliabilityPolicy.RELIABLE))
+            self._js_sub = self.create_subscription(
+                JointState, rm.TOPIC_JOINT_STATES, self._on_joint_state,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
             self.create_subscription(JointState, rm.TOPIC_IMPACT, self._on_impact,
                                      QoSProfile(depth=1000, **latched))
             self.create_subscription(DiagnosticStatus, rm.TOPIC_STATUS, self._on_status,
@@ -318,13 +322,32 @@ def _node_class() -> type:
                 self._pubs[name].publish(Float64(data=float(value)))
 
         def _on_joint_state(self, msg: Any) -> None:
-            """Append one sample to the batch buffer (the per-message work is kept minimal)."""
+            """
+            Buffer this sample and every one already queued behind it.
+
+            rclpy's executor pays a whole wait-set cycle per message; taking the
+            queued samples here (Subscription.handle.take_message, what the
+            executor itself calls) costs only the take and deserialisation.
+            """
+            self._append(msg)
+            sub = self._js_sub
+            with sub.handle:
+                take = sub.handle.take_message
+                for _ in range(MAX_BATCH):
+                    info = take(sub.msg_type, sub.raw)
+                    if info is None:
+                        break
+                    self._append(info[0])
+            if len(self._buf_t) >= MAX_BATCH:
+                self._flush()
+
+        def _append(self, msg: Any) -> None:
+            """Append one /joint_states sample to the buffer (no other per-message work)."""
             names = msg.name
             if len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1:
                 # The simulator's layout (ros_messages.build_joint_state): no list copies.
-                stamp = msg.header.stamp
                 pos = msg.position
-                self._buf_t.append(rm.stamp_to_seconds(stamp))
+                self._buf_t.append(rm.stamp_to_seconds(msg.header.stamp))
                 self._buf_theta.append(pos[0])
                 self._buf_wheel.append(pos[1] if names[1] == WHEEL else math.nan)
                 self._buf_theta_dot.append(msg.velocity[0])
@@ -335,8 +358,6 @@ def _node_class() -> type:
                 for buf, value in zip(self._buffers(), sample):
                     buf.append(value)
             self._received += 1
-            if len(self._buf_t) >= MAX_BATCH:
-                self._flush()
 
         def _buffers(self) -> Tuple[List[float], ...]:
             return self._buf_t, self._buf_theta, self._buf_wheel, self._buf_theta_dot
@@ -347,10 +368,12 @@ def _node_class() -> type:
             self._buf_wheel: List[float] = []
             self._buf_theta_dot: List[float] = []
 
-        def _flush(self, publish: bool = True) -> None:
+        def _flush(self, publish: bool = True, until: Optional[float] = None) -> None:
             """
             Run the buffered samples through the pipeline in one batch.
 
+            ``until`` [s sim time]: only the samples at t <= until (the ones of
+            the stance an arriving impact ends); later ones stay buffered.
             Publishes every sample's energies when energy_publish_rate is 0
             (and ``publish``); otherwise keeps the latest for the flush timer.
             """
@@ -358,6 +381,15 @@ def _node_class() -> type:
                 return
             t, theta, wheel, theta_dot = (np.array(b, dtype=float) for b in self._buffers())
             self._clear_buffer()
+            if until is not None:
+                later = t > until
+                if later.any():
+                    for buf, col in zip(self._buffers(), (t, theta, wheel, theta_dot)):
+                        buf.extend(col[later].tolist())
+                    now = ~later
+                    t, theta, wheel, theta_dot = t[now], theta[now], wheel[now], theta_dot[now]
+                    if not t.size:
+                        return
             out = self._pipeline.on_joint_state(t, theta, wheel, theta_dot)
             if out is None:
                 return  # no parameters known yet (no impact, no status)
@@ -389,12 +421,15 @@ def _node_class() -> type:
                 self._energy_due = max(self._energy_due + 1.0 / self._energy_rate, now)
 
         def _on_impact(self, msg: Any) -> None:
-            self._flush()  # the earlier samples first: same results as per-message
             try:
                 record = rm.parse_impact(msg)
             except rm.MessageFormatError as exc:
                 self.get_logger().warning(f'ignoring a malformed {rm.TOPIC_IMPACT}: {exc}')
                 return
+            # The samples of the stance this impact ends first, the later ones
+            # after it: each is analysed and drawn with its own stance, whatever
+            # the arrival order across the two topics.
+            self._flush(until=record.impact.time)
             result = self._pipeline.on_impact(record)
             if result is None:
                 return

@@ -3,8 +3,14 @@ ROS 2 node ``simulator``: publishes the exact hybrid simulation live.
 
 Thin glue over :class:`rimless_ros.model.HybridSimulator` (no physics here):
 
-* a wall-clock (steady) timer advances sim time by wall dt * real_time_factor
-  (real_time_factor 0: ``burst_limit`` samples per 1 ms tick);
+* real time (real_time_factor > 0): sim time is read off a wall-clock anchor,
+  t = sim_anchor + (steady_now - wall_anchor) * real_time_factor, re-anchored
+  on start, reset, pause/resume and rate changes (no summing of dt, so no
+  drift); a steady timer with period 1 / (publish_rate * real_time_factor)
+  (at least :data:`TICK_PERIOD`) publishes each sample when it is due, its
+  phase chosen so that due instants fall half a period before a tick;
+* as fast as possible (real_time_factor 0): ``burst_limit`` samples per 1 ms
+  tick;
 * the current stance is sampled on the sim-time grid k / publish_rate
   (:meth:`Stance.sample`, vectorised) and published on ``/joint_states``
   (stamp = sim time) and ``/clock``;
@@ -24,7 +30,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -35,9 +41,11 @@ from rimless_ros.params import ParameterError
 
 TICK_PERIOD = 0.001
 """Timer period [s wall] used when samples are due faster than 1 kHz or at rtf 0."""
-MAX_WALL_STEP = 0.1
-"""Largest wall dt [s] one tick accounts for; after a stall sim time falls behind
-instead of publishing a huge burst."""
+MAX_BACKLOG = 0.5
+"""Largest backlog [s wall] caught up after a stall (``burst_limit`` samples per tick);
+beyond it (the machine truly stalled, or ``burst_limit`` per tick is below the due rate)
+the clock is re-anchored at the last published sample: sim time then falls behind wall
+time by the excess instead of publishing a huge burst."""
 IMPACT_DEPTH = 1000
 
 
@@ -122,19 +130,42 @@ def _make_node_class() -> type:
             self._run_theta_dot0 = self._sim.stance.theta_dot0
             self._sim_time = 0.0
             self._next_k = 0  # next grid index k: sample at t = k / publish_rate
-            self._last_wall: Optional[float] = None
+            self._anchor: Optional[Tuple[float, float]] = None  # (wall, sim) [s]
             self._stopped_reason = None
             self._publish_clock(0.0)
             self._publish_status()
 
         # ---------------------------------------------------------------- timer
+        def _tick_period(self) -> float:
+            """Return the timer period [s wall]: one sample period, at least TICK_PERIOD."""
+            rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
+            return TICK_PERIOD if rtf == 0.0 else max(TICK_PERIOD, 1.0 / (rate * rtf))
+
         def _arm_timer(self) -> None:
             """(Re)create the tick timer for the current rate and real-time factor."""
-            rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
-            period = TICK_PERIOD if rtf == 0.0 else max(TICK_PERIOD, 1.0 / (rate * rtf))
             if self._timer is not None:
                 self.destroy_timer(self._timer)
-            self._timer = self.create_timer(period, self._tick, clock=self._steady)
+            self._timer = self.create_timer(self._tick_period(), self._tick,
+                                            clock=self._steady)
+            self._anchor = None
+
+        def _set_anchor(self, now: float) -> None:
+            """
+            Anchor sim time (self._sim_time) to the wall clock (real time only).
+
+            When one sample is due per tick, the wall anchor is delayed by less
+            than a period so that due instants fall half a period before a
+            tick: timer jitter below half a period then never moves a sample to
+            the neighbouring tick (a 1-period jitter otherwise).
+            """
+            rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
+            period = self._tick_period()
+            delay = 0.0
+            if period > TICK_PERIOD:
+                next_tick = now + self._timer.time_until_next_call() * 1e-9
+                to_sample = (self._next_k / rate - self._sim_time) / rtf
+                delay = (next_tick - 0.5 * period - now - to_sample) % period
+            self._anchor = (now + delay, self._sim_time)
 
         def _halt_time(self) -> float:
             """
@@ -154,22 +185,30 @@ def _make_node_class() -> type:
                         or self._sim_time >= self._halt_time())
 
         def _tick(self) -> None:
-            """Advance sim time and publish the samples and impacts now due."""
-            now = time.monotonic()
-            last, self._last_wall = self._last_wall, now
-            if not self._advancing() or last is None:
+            """Publish the samples and impacts due now (see the module docstring)."""
+            if not self._advancing():
                 return
             rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
             burst = self._values['burst_limit']
             if rtf == 0.0:
                 target_k = self._next_k + burst - 1
+                self._advance(target_k / rate, target_k, rate)
+                return
+            now = time.monotonic()
+            if self._anchor is None:
+                self._set_anchor(now)
+            wall_anchor, sim_anchor = self._anchor
+            t_target = sim_anchor + (now - wall_anchor) * rtf
+            if t_target <= self._sim_time:
+                return  # before the (phase-aligned) anchor instant
+            target_k = math.floor(t_target * rate)
+            if target_k >= self._next_k + burst:
+                # Backlog after a stall: burst_limit samples now, the rest on the
+                # next ticks, sim time following the published samples.
+                target_k = self._next_k + burst - 1
                 t_target = target_k / rate
-            else:
-                t_target = self._sim_time + min(now - last, MAX_WALL_STEP) * rtf
-                target_k = min(math.floor(t_target * rate), self._next_k + burst - 1)
-                if target_k < math.floor(t_target * rate):
-                    # Burst limit reached: sim time follows the published samples.
-                    t_target = target_k / rate
+                if (sim_anchor + (now - wall_anchor) * rtf - t_target) / rtf > MAX_BACKLOG:
+                    self._anchor = (now, t_target)  # give up catching up (documented)
             self._advance(t_target, target_k, rate)
 
         def _advance(self, t_target: float, target_k: int, rate: float) -> None:
@@ -212,14 +251,22 @@ def _make_node_class() -> type:
                 self._publish_status()
 
         def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
+            """Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message)."""
             theta, theta_dot = stance.sample(times)
             theta = np.atleast_1d(theta)
             theta_dot = np.atleast_1d(theta_dot)
-            frame_id = self._values['frame_id']
+            # publish() serialises synchronously, so one message object can be
+            # refilled per sample (saves building a JointState per sample).
+            msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+            msg.header.frame_id = self._values['frame_id']
+            stamp = msg.header.stamp
+            offset = stance.wheel_offset
+            publish = self._pub_js.publish
             for t, th, v in zip(times.tolist(), theta.tolist(), theta_dot.tolist()):
-                msg = wire.build_joint_state(t, th, th + stance.wheel_offset, v)
-                msg.header.frame_id = frame_id
-                self._pub_js.publish(msg)
+                stamp.sec, stamp.nanosec = wire.seconds_to_stamp_fields(t)
+                msg.position = [th, th + offset]
+                msg.velocity = [v, v]
+                publish(msg)
 
         def _publish_clock(self, t: float) -> None:
             msg = self._clock_msg()
@@ -267,7 +314,7 @@ def _make_node_class() -> type:
         def _on_pause(self, request: Any, response: Any) -> Any:
             """Pause (data = true) or resume (false) the simulation."""
             self._paused = bool(request.data)
-            self._last_wall = None  # no jump of sim time on resume
+            self._anchor = None  # no jump of sim time on resume
             self._publish_status()
             response.success = True
             response.message = 'paused' if self._paused else 'running'
@@ -310,13 +357,12 @@ def _make_node_class() -> type:
                 if old['publish_rate'] != candidate['publish_rate']:
                     # Continue on the new grid after the current sim time.
                     self._next_k = math.floor(self._sim_time * candidate['publish_rate']) + 1
-                self._last_wall = None
-                self._arm_timer()
+                self._arm_timer()  # re-anchors at the current sim time
             if candidate['max_steps'] != old['max_steps'] and self._stopped_reason:
                 max_steps = candidate['max_steps']
                 if not max_steps or self._sim.step_index < max_steps:
                     self._stopped_reason = None
-                    self._last_wall = None
+                    self._anchor = None
             self._publish_status()
             return self._result_type(successful=True)
 
