@@ -253,25 +253,44 @@ def main():
     parser.add_argument('--raw-sub', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--duration', type=float, default=DURATION)
     parser.add_argument('--burst', type=int, action='append', default=None,
-                        help='burst_limit values to measure (5)')
+                        help='burst_limit values to measure (default: the parameter default)')
+    parser.add_argument('--real-time-only', action='store_true',
+                        help='skip the raw pair and the max-speed cases')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     if args.raw_pub:
         return raw_publisher(args.duration)
     if args.raw_sub:
         return raw_subscriber(args.duration)
+    from rimless_ros.ros_params import SPECS
     load_before = os.getloadavg()[0]
-    raw = measure_raw(args.duration)
+    raw = None if args.real_time_only else measure_raw(args.duration)
     b = Bench()
     try:
-        rows = [(burst, measure_pipeline_max(b, args.duration, burst))
-                for burst in (args.burst or [5])]
+        rows = [] if args.real_time_only else [
+            (burst, measure_pipeline_max(b, args.duration, burst))
+            for burst in (args.burst or [SPECS['burst_limit'].default])]
         rt = measure_real_time(b, args.duration)
     finally:
         b.close()
     load_after = os.getloadavg()[0]
     print(f'load average (1 min; {os.cpu_count()} cores): {load_before:.2f} before, '
           f'{load_after:.2f} after')
+    if raw is not None:
+        print_max(raw, rows)
+    print()
+    print('real time (publish_rate 200 Hz, real_time_factor 1):')
+    print('| samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
+          'jitter max [ms] | drift over run [ms] |')
+    print('|---|---|---|---|---|---|---|')
+    print(f'| {rt["rate"]:.1f} | {rt["cpu"]["rimless_simulator"]:.1%} | '
+          f'{rt["cpu"]["rimless_analyzer"]:.1%} | {rt["jitter_std_ms"]:.3f} | '
+          f'{rt["jitter_p99_ms"]:.3f} | {rt["jitter_max_ms"]:.3f} | {rt["drift_ms"]:.2f} |')
+    return 0
+
+
+def print_max(raw, rows):
+    """Print the raw pair and the max-speed table."""
     print(f'raw rclpy JointState pub -> sub: {raw["rate"]:.0f} msg/s received')
     print('| burst_limit | sim published [msg/s] | analyzer processed [msg/s] | ratio to raw '
           '| received / published | energy msgs [msg/s] | impacts | lost | sim CPU '
@@ -283,15 +302,6 @@ def main():
               f'{r["energy_rate"]:.0f} | {r["steps"]} | {r["lost"]} '
               f'(gaps {r["gaps"]}) | {r["cpu"]["rimless_simulator"]:.0%} | '
               f'{r["cpu"]["rimless_analyzer"]:.0%} |')
-    print()
-    print('real time (publish_rate 200 Hz, real_time_factor 1):')
-    print('| samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
-          'jitter max [ms] | drift over run [ms] |')
-    print('|---|---|---|---|---|---|---|')
-    print(f'| {rt["rate"]:.1f} | {rt["cpu"]["rimless_simulator"]:.1%} | '
-          f'{rt["cpu"]["rimless_analyzer"]:.1%} | {rt["jitter_std_ms"]:.3f} | '
-          f'{rt["jitter_p99_ms"]:.3f} | {rt["jitter_max_ms"]:.3f} | {rt["drift_ms"]:.2f} |')
-    return 0
 
 
 if __name__ == '__main__':

@@ -12,7 +12,7 @@ simulator:
     # parameters above (computed at start-up).
     publish_rate: 100.0           # [Hz of sim time] (0, 10000]
     real_time_factor: 1.0         # 1 = real time, 0 = as fast as possible
-    burst_limit: 5                # most /joint_states samples per timer tick
+    burst_limit: 10               # most /joint_states samples per timer tick
     max_steps: 0                  # stop after this many impacts, 0 = unlimited
     start_paused: false
     frame_id: ''

@@ -113,7 +113,7 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               'burst_limit samples per 1 ms tick)',
               f'[0, {MAX_REAL_TIME_FACTOR:g}]', 'immediately',
               float_range=(0.0, MAX_REAL_TIME_FACTOR)),
-    ParamSpec('burst_limit', 'integer', 5, 'messages',
+    ParamSpec('burst_limit', 'integer', 10, 'messages',
               'most /joint_states samples per timer tick (1 ms at real_time_factor 0); '
               'bounds the output rate so that reliable subscribers keep up',
               f'[1, {MAX_BURST_LIMIT}]', 'immediately', int_range=(1, MAX_BURST_LIMIT)),
