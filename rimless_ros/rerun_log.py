@@ -73,6 +73,8 @@ from rimless_ros.params import ParameterError, WheelParams
 MODES = ('off', 'file', 'grpc')
 DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
 DEFAULT_BATCH_SIZE = 2048
+GRPC_FLUSH_TIMEOUT = 2.0
+"""Longest wait [s] of close() for an unreachable viewer (Rerun adds ~5 s on disconnect)."""
 GRPC_MAX_LATENCY = 0.1
 """Longest wall time [s] a joint-state sample waits in the buffer in grpc mode."""
 HUB_PATH_POINTS_PER_STANCE = 16
@@ -239,7 +241,13 @@ class RerunLogger:
             self._start_run(params, model)
         # Safety net only: the owner calls close() from its shutdown path.
         ref = weakref.ref(self)
-        atexit.register(lambda: ref() is not None and ref().close())
+
+        def _close_at_exit() -> None:
+            logger = ref()
+            if logger is not None:
+                logger.close()
+        self._atexit_hook = _close_at_exit
+        atexit.register(_close_at_exit)
 
     # ------------------------------------------------------------------
     # state
@@ -479,8 +487,15 @@ class RerunLogger:
                 self._log_hub_path()
             finally:
                 self.closed = True
-                self._rec.flush()
+                try:
+                    # A file flushes to the end; a viewer that is gone must not
+                    # hang the owner's shutdown (Rerun then drops the rest).
+                    self._rec.flush(**({} if self.mode == 'file'
+                                       else {'timeout_sec': GRPC_FLUSH_TIMEOUT}))
+                except RuntimeError:
+                    pass
                 self._rec.disconnect()
+                atexit.unregister(self._atexit_hook)
         self.closed = True
 
     def __enter__(self) -> 'RerunLogger':

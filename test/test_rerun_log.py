@@ -319,3 +319,44 @@ def test_headless_screenshot_not_blank(linear_run, tmp_path):
         pytest.fail(str(exc))
     pixels = np.asarray(Image.open(png).convert('L'), dtype=float)
     assert pixels.shape[0] >= 400 and pixels.std() > 10.0
+
+
+def _free_port():
+    import socket
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
+
+
+def test_grpc_mode_streams_to_a_local_server(tmp_path):
+    port = _free_port()
+    saved = tmp_path / 'served.rrd'
+    # A gRPC proxy without viewer that saves what it receives; bound to loopback.
+    server = subprocess.Popen([sys.executable, '-m', 'rerun', '--serve-grpc', '--bind',
+                               '127.0.0.1', '--port', str(port), '--save', str(saved)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        # Unbuffered reads of the log until the server says it listens.
+        out = b''
+        while b'Listening for gRPC connections' not in out:
+            ready, _, _ = select.select([server.stdout], [], [], 30.0)
+            assert ready, 'rerun gRPC server did not start: ' + out.decode()
+            chunk = os.read(server.stdout.fileno(), 65536)
+            assert chunk, 'rerun gRPC server exited: ' + out.decode()
+            out += chunk
+        assert f'127.0.0.1:{port}'.encode() in out
+        params = WheelParams(alpha=ALPHA, phi=PHI)
+        result = model.simulate(params, 'linear', 4)
+        logger = RerunLogger('grpc', f'rerun+http://127.0.0.1:{port}/proxy')
+        samples = feed(logger, result)
+        assert logger.closed
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=30)
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+    rrd = read_rrd(str(saved))
+    _, theta = rrd.scalars('/plots/angle/theta')
+    np.testing.assert_allclose(theta, samples['theta'], rtol=0, atol=1e-15)
+    assert '/world/wheel/spokes' in rrd.entities
