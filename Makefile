@@ -54,10 +54,29 @@ define run_tests
 	$(CURDIR)/$(1)/bin/python -m pytest test $(PYTEST_ARGS)
 endef
 
-.PHONY: help venv venv-jazzy demo test test-jazzy lint bench clean freeze freeze-jazzy
+.PHONY: help sysdeps venv venv-jazzy demo test test-jazzy lint bench clean freeze freeze-jazzy
 
 help:
 	@echo "targets: venv venv-jazzy demo test test-jazzy lint bench clean freeze freeze-jazzy"
+
+# System packages from Debian (not on PyPI): Rerun's headless viewer, used for
+# screenshots (`rimless figures --png`, the screenshot smoke test), needs a
+# Vulkan driver; Mesa's software one (lavapipe) works without a GPU.  Installed
+# when missing and running as root with apt-get (CI); otherwise a note.
+SYSTEM_PACKAGES := mesa-vulkan-drivers
+
+sysdeps:
+	@missing=""; for p in $(SYSTEM_PACKAGES); do \
+	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing system packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else \
+	    echo "note: missing system packages:$$missing (headless Rerun screenshots);" \
+	         "install them with: sudo apt-get install$$missing" >&2; \
+	  fi; \
+	fi
 
 venv: $(VENV)/.stamp
 venv-jazzy: $(VENV_JAZZY)/.stamp
@@ -71,10 +90,10 @@ $(VENV_JAZZY)/.stamp: $(JAZZY_DEPS)
 demo: venv
 	AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) $(VENV)/bin/rimless demo
 
-test: venv
+test: venv sysdeps
 	$(call run_tests,$(VENV))
 
-test-jazzy: venv-jazzy
+test-jazzy: venv-jazzy sysdeps
 	$(call run_tests,$(VENV_JAZZY))
 
 lint: venv
