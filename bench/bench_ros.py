@@ -35,6 +35,8 @@ from rimless_ros.process import Child, node_command, ros_param_args, stop_all
 
 DURATION = 8.0
 TIMEOUT = 30.0
+REAL_TIME_RATE = 200.0
+REFERENCE_TOPIC = '/rimless_bench/reference'
 
 
 def _clk_tck():
@@ -91,6 +93,35 @@ def raw_subscriber(duration):
     print(json.dumps({'received': count[0], 'rate': count[0] / duration}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
+
+
+def reference_publisher(duration):
+    """
+    Publish /rimless_bench/reference JointState from a plain 200 Hz steady rclpy timer.
+
+    Stamp = time.monotonic() at publish: the receiver's lag is then the receive
+    path alone, the floor of what the real-time measurement can resolve.
+    """
+    import rclpy
+    from rclpy.clock import Clock, ClockType
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('rimless_bench_reference')
+    from rimless_ros.simulator_node import qos_profiles
+    pub = node.create_publisher(JointState, REFERENCE_TOPIC, qos_profiles()['joint_states'])
+
+    def tick():
+        pub.publish(wire.build_joint_state(time.monotonic(), 0.1, 0.2, 0.3))
+    node.create_timer(1.0 / REAL_TIME_RATE, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    end = time.monotonic() + TIMEOUT + duration + 10.0
+    try:
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
 def _self_cmd(mode, duration):
@@ -215,34 +246,62 @@ def measure_pipeline_max(b, duration, burst):
         stop_all([sim, ana])
 
 
-def measure_real_time(b, duration):
+def lag_statistics(lags, wall):
+    """Return rate, jitter std/p99/max [ms] and drift [ms] of lags [s] (first 10 dropped)."""
+    rel = lags[10:]
+    base = statistics.median(rel)
+    dev = sorted(abs(x - base) * 1e3 for x in rel)
+    return {'samples': len(rel), 'rate': len(rel) / wall,
+            'jitter_std_ms': statistics.pstdev(rel) * 1e3,
+            'jitter_p99_ms': dev[int(0.99 * (len(dev) - 1))], 'jitter_max_ms': dev[-1],
+            'drift_ms': (statistics.median(rel[-50:]) - statistics.median(rel[:50])) * 1e3}
+
+
+def collect_lags(b, topic, duration, ready, start=None):
+    """Collect receive-minus-stamp lags [s] on ``topic`` for ``duration`` s -> (lags, wall)."""
     from sensor_msgs.msg import JointState
-    from std_srvs.srv import SetBool
-    sim, ana = start_pipeline({'real_time_factor': 1.0, 'publish_rate': 200.0})
+    lags = []
+    sub = b.node.create_subscription(
+        JointState, topic,
+        lambda m: lags.append(time.monotonic() - wire.stamp_to_seconds(m.header.stamp)), 100)
     try:
-        lags = []
-        sub = b.node.create_subscription(
-            JointState, wire.TOPIC_JOINT_STATES,
-            lambda m: lags.append(time.monotonic() - wire.stamp_to_seconds(m.header.stamp)), 100)
-        b.spin_until(lambda: sub.get_publisher_count() >= 1
-                     and b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 2,
-                     TIMEOUT, 'pipeline')
-        pause = b.node.create_client(SetBool, '/simulator/pause')
-        b.call(pause, SetBool.Request(data=False))
+        b.spin_until(lambda: sub.get_publisher_count() >= 1 and ready(), TIMEOUT, topic)
+        if start is not None:
+            start()
         b.spin_until(lambda: len(lags) > 10, TIMEOUT, 'first samples')
         t0 = time.monotonic()
-        c0 = {p.name: cpu_seconds(p.pid) for p in (sim, ana)}
         b.spin_until(lambda: time.monotonic() > t0 + duration, duration + 5, 'run')
-        wall = time.monotonic() - t0
-        cpu = {p.name: (cpu_seconds(p.pid) - c0[p.name]) / wall for p in (sim, ana)}
-        rel = lags[10:]
-        base = statistics.median(rel)
-        dev = sorted(abs(x - base) * 1e3 for x in rel)
+        return lags, time.monotonic() - t0
+    finally:
         b.node.destroy_subscription(sub)
-        return {'samples': len(rel), 'rate': len(rel) / wall, 'cpu': cpu,
-                'jitter_std_ms': statistics.pstdev(rel) * 1e3,
-                'jitter_p99_ms': dev[int(0.99 * (len(dev) - 1))], 'jitter_max_ms': dev[-1],
-                'drift_ms': (statistics.median(rel[-50:]) - statistics.median(rel[:50])) * 1e3}
+
+
+def measure_reference(b, duration):
+    ref = Child('reference', _self_cmd('--ref-pub', duration))
+    try:
+        lags, wall = collect_lags(b, REFERENCE_TOPIC, duration, lambda: True)
+        return lag_statistics(lags, wall)
+    finally:
+        stop_all([ref])
+
+
+def measure_real_time(b, duration):
+    from std_srvs.srv import SetBool
+    sim, ana = start_pipeline({'real_time_factor': 1.0, 'publish_rate': REAL_TIME_RATE})
+    try:
+        pause = b.node.create_client(SetBool, '/simulator/pause')
+        c0 = {}
+
+        def start():
+            b.call(pause, SetBool.Request(data=False))
+            c0.update({p.name: (cpu_seconds(p.pid), time.monotonic()) for p in (sim, ana)})
+        lags, wall = collect_lags(
+            b, wire.TOPIC_JOINT_STATES, duration,
+            lambda: b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 2, start)
+        out = lag_statistics(lags, wall)
+        out['cpu'] = {p.name: (cpu_seconds(p.pid) - c0[p.name][0])
+                      / (time.monotonic() - c0[p.name][1]) for p in (sim, ana)}
+        return out
     finally:
         stop_all([sim, ana])
 
@@ -251,6 +310,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--raw-pub', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--raw-sub', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--ref-pub', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--duration', type=float, default=DURATION)
     parser.add_argument('--burst', type=int, action='append', default=None,
                         help='burst_limit values to measure (default: the parameter default)')
@@ -262,6 +322,8 @@ def main():
         return raw_publisher(args.duration)
     if args.raw_sub:
         return raw_subscriber(args.duration)
+    if args.ref_pub:
+        return reference_publisher(args.duration)
     from rimless_ros.ros_params import SPECS
     load_before = os.getloadavg()[0]
     raw = None if args.real_time_only else measure_raw(args.duration)
@@ -271,6 +333,7 @@ def main():
             (burst, measure_pipeline_max(b, args.duration, burst))
             for burst in (args.burst or [SPECS['burst_limit'].default])]
         rt = measure_real_time(b, args.duration)
+        ref = measure_reference(b, args.duration)
     finally:
         b.close()
     load_after = os.getloadavg()[0]
@@ -279,13 +342,18 @@ def main():
     if raw is not None:
         print_max(raw, rows)
     print()
-    print('real time (publish_rate 200 Hz, real_time_factor 1):')
-    print('| samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
+    print('real time (publish_rate 200 Hz, real_time_factor 1); reference = a plain 200 Hz '
+          'rclpy timer publisher stamped at publish (the floor of the measurement):')
+    print('| source | samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
           'jitter max [ms] | drift over run [ms] |')
-    print('|---|---|---|---|---|---|---|')
-    print(f'| {rt["rate"]:.1f} | {rt["cpu"]["rimless_simulator"]:.1%} | '
-          f'{rt["cpu"]["rimless_analyzer"]:.1%} | {rt["jitter_std_ms"]:.3f} | '
-          f'{rt["jitter_p99_ms"]:.3f} | {rt["jitter_max_ms"]:.3f} | {rt["drift_ms"]:.2f} |')
+    print('|---|---|---|---|---|---|---|---|')
+    for name, r in (('simulator', rt), ('reference', ref)):
+        cpu = r.get('cpu', {})
+        sim_cpu = f'{cpu["rimless_simulator"]:.1%}' if cpu else '-'
+        ana_cpu = f'{cpu["rimless_analyzer"]:.1%}' if cpu else '-'
+        print(f'| {name} | {r["rate"]:.1f} | {sim_cpu} | {ana_cpu} | '
+              f'{r["jitter_std_ms"]:.3f} | {r["jitter_p99_ms"]:.3f} | '
+              f'{r["jitter_max_ms"]:.3f} | {r["drift_ms"]:.2f} |')
     return 0
 
 

@@ -27,8 +27,9 @@ holds :data:`MAX_BATCH` samples, before every status, reset and at shutdown;
 an impact first flushes the samples at t <= its time, and the later ones stay
 buffered until after it.  So every sample is analysed (and drawn) with the
 stance it belongs to whatever the arrival order across topics, and the
-results equal those of per-message processing and of bag replay (the
-pipeline looks parameters up by sample time).  Every received sample enters
+results equal those of per-message processing in publish order, i.e. of the
+bag replay (the pipeline looks parameters up by sample time; its docstring
+names the one exception, a change of m, l or g).  Every received sample enters
 the analysis and the Rerun log; only the two energy plot topics are
 decimated.  Impacts stay per message (lossless, in order).
 

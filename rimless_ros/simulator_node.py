@@ -8,7 +8,9 @@ Thin glue over :class:`rimless_ros.model.HybridSimulator` (no physics here):
   on start, reset, pause/resume and rate changes (no summing of dt, so no
   drift); a steady timer with period 1 / (publish_rate * real_time_factor)
   (at least :data:`TICK_PERIOD`) publishes each sample when it is due, its
-  phase chosen so that due instants fall half a period before a tick;
+  phase chosen so that due instants fall half a period before a tick; after
+  a stall the backlog is caught up (``burst_limit`` per tick) up to
+  :data:`MAX_BACKLOG`, beyond which sim time falls behind (re-anchored);
 * as fast as possible (real_time_factor 0): ``burst_limit`` samples per 1 ms
   tick;
 * the current stance is sampled on the sim-time grid k / publish_rate
@@ -161,7 +163,7 @@ def _make_node_class() -> type:
             rate, rtf = self._values['publish_rate'], self._values['real_time_factor']
             period = self._tick_period()
             delay = 0.0
-            if period > TICK_PERIOD:
+            if rate * rtf * TICK_PERIOD <= 1.0:  # one sample per tick
                 next_tick = now + self._timer.time_until_next_call() * 1e-9
                 to_sample = (self._next_k / rate - self._sim_time) / rtf
                 delay = (next_tick - 0.5 * period - now - to_sample) % period
