@@ -15,7 +15,8 @@ ROS benchmark of the simulator -> analyzer pipeline (a script, not a test).
    of |lag - median|; drift = median lag of the last 50 samples minus that of
    the first 50 (sim time falling behind wall time shows as positive drift).
    The lag includes this process's own receive path (DDS + executor), so it
-   bounds the simulator's timing error from above.
+   bounds the simulator's timing error from above; a reference 200 Hz rclpy
+   timer publisher stamped at publish, measured the same way, shows the floor.
 
 The load average (1 min) is printed before and after: other processes on the
 machine inflate the jitter.
