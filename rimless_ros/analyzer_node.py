@@ -179,6 +179,12 @@ def main(args: Optional[List[str]] = None) -> int:
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: B902
+        # A signal shuts the context down asynchronously; a callback taking or
+        # publishing at that moment fails ("context is invalid").  That is the
+        # requested shutdown, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.close()
