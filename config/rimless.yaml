@@ -22,3 +22,6 @@ analyzer:
     rerun: 'off'                  # off | file (rerun_path) | grpc (rerun_url)
     rerun_path: rimless_analysis.rrd
     rerun_url: rerun+http://127.0.0.1:9876/proxy
+    noise_floor: 1.0e-9           # [-] estimates only where |error| > noise_floor * theta_dot_eq
+    abs_noise_floor: 1.0e-12      # [rad/s] ... and > abs_noise_floor
+    energy_publish_rate: 100.0    # [Hz wall] energy topics (latest sample); 0 = every sample

@@ -112,14 +112,6 @@ class StartupError(Exception):
     """A parameter given at start-up is invalid (one-line message, exit status 2)."""
 
 
-def _text(value: Any) -> str:
-    if value is None:
-        return ''
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def _first(*values: Optional[float]) -> Optional[float]:
     for v in values:
         if v is not None:
@@ -131,7 +123,7 @@ def summary_values(analysis: ImpactAnalysis, rel_floor: float,
                    abs_floor: float) -> List[tuple]:
     """Return the (key, text) pairs of the summary message for one impact analysis."""
     data = analysis.as_dict()
-    pairs = [(k, _text(data[k])) for k in SUMMARY_KEYS]
+    pairs = [(k, rm.kv_text(data[k])) for k in SUMMARY_KEYS]
     pairs.append(('events', '; '.join(analysis.events)))
     pairs.append(('noise_floor', f'|error| > max({abs_floor!r} rad/s, '
                                  f'{rel_floor!r} * theta_dot_eq)'))
@@ -454,12 +446,13 @@ def _node_class() -> type:
                 result.theta_dot_minus_eq is not None) else DiagnosticStatus.WARN
             status.name = 'rimless analyzer'
             status.hardware_id = 'rimless_ros'
+            eigenvalue = _first(result.eigenvalue_est, result.eigenvalue_secant)
             status.message = (
                 f'step {result.step} (segment {result.segment}): '
                 f'theta_dot^- {result.theta_dot_minus:.6g} rad/s '
-                f'(eq {_text(result.theta_dot_minus_eq)}), '
-                f'eigenvalue {_text(_first(result.eigenvalue_est, result.eigenvalue_secant))} '
-                f'(theory {_text(result.eigenvalue_theory)})')
+                f'(eq {rm.kv_text(result.theta_dot_minus_eq)}), '
+                f'eigenvalue {rm.kv_text(eigenvalue)} '
+                f'(theory {rm.kv_text(result.eigenvalue_theory)})')
             status.values = [KeyValue(key=k, value=v) for k, v in summary_values(
                 result, self._rel_floor, self._abs_floor)]
             self._summary_pub.publish(status)

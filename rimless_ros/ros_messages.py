@@ -185,11 +185,12 @@ def build_status(values: Dict[str, Any], level_for: Optional[Dict[str, int]] = N
     msg.name = 'rimless simulator'
     msg.message = status
     msg.hardware_id = 'rimless_ros'
-    msg.values = [KeyValue(key=k, value=_text(values.get(k))) for k in STATUS_KEYS]
+    msg.values = [KeyValue(key=k, value=kv_text(values.get(k))) for k in STATUS_KEYS]
     return msg
 
 
-def _text(value: Any) -> str:
+def kv_text(value: Any) -> str:
+    """Return a KeyValue string: '' for None, repr() for floats (round-trips exactly)."""
     if value is None:
         return ''
     if isinstance(value, float):

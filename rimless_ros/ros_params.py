@@ -131,7 +131,7 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
 PARAMETERS: Dict[str, Tuple[str, ...]] = {
     'simulator': tuple(p.name for p in SIMULATOR_PARAMETERS),
 }
-"""Node name -> declared parameter names (the analyzer adds its own entry elsewhere)."""
+"""Node name -> declared parameter names (simulator; the analyzer's: analyzer_node.PARAMETERS)."""
 
 SPECS: Dict[str, ParamSpec] = {p.name: p for p in SIMULATOR_PARAMETERS}
 

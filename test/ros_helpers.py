@@ -27,6 +27,8 @@ import tempfile
 import time
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Set
 
+from rimless_ros.process import ros_param_args
+
 DISCOVERY_TIMEOUT = 20.0
 """Seconds to wait for DDS discovery (matching, services); discovery takes ~2.6 s."""
 
@@ -77,15 +79,8 @@ def ros_args(params: Optional[Dict[str, Any]] = None, node_name: Optional[str] =
         out += ['-r', f'{src}:={dst}']
     if params_file:
         out += ['--params-file', params_file]
-    for key, value in (params or {}).items():
-        if isinstance(value, bool):
-            text = 'true' if value else 'false'
-        elif isinstance(value, float):
-            text = repr(value)
-        else:
-            text = str(value)
-        out += ['-p', f'{key}:={text}']
-    return out
+    # The demo formats parameters the same way: one formatter for both.
+    return out + ros_param_args(params or {})[1:]
 
 
 def shm_files() -> Set[str]:
