@@ -80,7 +80,7 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
                   'leg_length': params.leg_length, 'gravity': params.gravity,
                   'model': model_name, 'theta_dot0': result.theta_dot0, 'paused': False,
                   'run_id': run_id, 'pending_alpha': None, 'pending_phi': None}
-        kvs = [KeyValue(key=k, value=wire._text(values.get(k))) for k in wire.STATUS_KEYS]
+        kvs = [KeyValue(key=k, value=wire.kv_text(values.get(k))) for k in wire.STATUS_KEYS]
         return Status(level=0, name='rimless simulator', message=word,
                       hardware_id='rimless_ros', values=kvs)
 
