@@ -11,6 +11,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_DEPS = (
     'rclpy', 'std_msgs', 'sensor_msgs', 'rosgraph_msgs', 'std_srvs',
     'rcl_interfaces', 'diagnostic_msgs', 'python3-numpy', 'python3-scipy',
+    'python3-rerun-sdk-pip', 'python3-rosbags-pip', 'python3-mcap-pip',
+    'python3-mcap-ros2-support-pip',
 )
 TEST_DEPS = ('ament_flake8', 'ament_pep257', 'python3-pytest', 'python3-hypothesis')
 CONSOLE_SCRIPTS = (
@@ -104,3 +106,21 @@ def test_console_scripts(setup_kwargs):
 @pytest.mark.linter
 def test_ament_resource_marker():
     assert os.path.isfile(os.path.join(ROOT, 'resource', 'rimless_ros'))
+
+
+@pytest.mark.linter
+def test_pip_keys_are_defined_by_our_rosdep_rules(package):
+    """Every ``*-pip`` key resolves through rosdep/rimless_ros.yaml to a required package."""
+    import yaml
+    with open(os.path.join(ROOT, 'rosdep', 'rimless_ros.yaml')) as fh:
+        rules = yaml.safe_load(fh)
+    with open(os.path.join(ROOT, 'requirements', 'base.txt')) as fh:
+        required = {line.split('=')[0].split('<')[0].split('>')[0].strip().lower()
+                    for line in fh if line.strip() and not line.startswith('#')}
+    keys = [k for k in _texts(package, 'depend', 'exec_depend') if k.endswith('-pip')]
+    assert keys
+    for key in keys:
+        assert key in rules, key
+        for platform in ('debian', 'ubuntu'):
+            for name in rules[key][platform]['pip']['packages']:
+                assert name.lower() in required, (key, name)

@@ -1,0 +1,34 @@
+# rosdep rules for the pip-only dependencies of rimless_ros (no key in rosdistro).
+# Register once, then `rosdep install` resolves them like any other key:
+#   echo "yaml file://$PWD/rosdep/rimless_ros.yaml" | \
+#     sudo tee /etc/ros/rosdep/sources.list.d/50-rimless_ros.list
+#   rosdep update
+# Versions tested: constraints/kilted.txt, constraints/jazzy.txt.
+python3-rerun-sdk-pip:
+  debian:
+    pip:
+      packages: [rerun-sdk]
+  ubuntu:
+    pip:
+      packages: [rerun-sdk]
+python3-rosbags-pip:
+  debian:
+    pip:
+      packages: [rosbags]
+  ubuntu:
+    pip:
+      packages: [rosbags]
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
