@@ -15,10 +15,10 @@ m, l and g of the stance in force at the sample's time t; they are looked up
 by time in the impacts of the current run: the ``params`` of the first known
 impact after t (the impact that ends the sample's stance, authoritative),
 else ``params_next`` of the latest impact at or before t, else the latest
-``/rimless/status``.  Only m, l, g enter the energies (not alpha, phi), so
-the result is the same whatever the arrival order, except for a sample of
-the stance right after a change of m, l or g that arrives before the impact
-ending that stance (it then gets ``params_next`` of the previous record).
+``/rimless/status``.  Only m, l, g enter the energies (not alpha, phi); the
+impact record carries them for both the stance that ends and the one that
+begins (``mass_next``, ...), so the result is the same whatever the arrival
+order, also across a change of m, l or g.
 """
 
 from __future__ import annotations

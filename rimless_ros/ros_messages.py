@@ -28,8 +28,17 @@ JOINT_NAMES = ('stance_leg', 'wheel')
 
 IMPACT_FIELDS = ('step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
                  'theta_dot_plus', 'period', 'direction', 'alpha', 'phi', 'alpha_next',
-                 'phi_next', 'mass', 'leg_length', 'gravity', 'linear_model', 'run_id')
-"""Labels (``name``) and order of the values (``position``) of ``/rimless/impact``."""
+                 'phi_next', 'mass', 'leg_length', 'gravity', 'linear_model', 'run_id',
+                 'mass_next', 'leg_length_next', 'gravity_next')
+"""
+Labels (``name``) and order of the values (``position``) of ``/rimless/impact``.
+
+``mass``/``leg_length``/``gravity`` (like ``alpha``/``phi``) are those of the
+stance that ended, the ``*_next`` ones those of the stance that begins.
+"""
+
+OPTIONAL_IMPACT_FIELDS = ('mass_next', 'leg_length_next', 'gravity_next')
+"""Fields a reader may miss (records written before they existed): default = current."""
 
 STATUS_KEYS = ('status', 'reason', 'step', 'time', 'alpha', 'phi', 'mass', 'leg_length',
                'gravity', 'model', 'theta_dot0', 'paused', 'run_id', 'pending_alpha',
@@ -59,6 +68,9 @@ class ImpactRecord:
     gravity: float
     model: str
     run_id: int
+    mass_next: Optional[float] = None
+    leg_length_next: Optional[float] = None
+    gravity_next: Optional[float] = None
 
     @property
     def params(self) -> WheelParams:
@@ -70,7 +82,13 @@ class ImpactRecord:
     def params_next(self) -> WheelParams:
         """Parameters of the stance that begins with this impact."""
         return WheelParams(alpha=self.impact.alpha_next, phi=self.impact.phi_next,
-                           mass=self.mass, leg_length=self.leg_length, gravity=self.gravity)
+                           mass=_or(self.mass_next, self.mass),
+                           leg_length=_or(self.leg_length_next, self.leg_length),
+                           gravity=_or(self.gravity_next, self.gravity))
+
+
+def _or(value: Optional[float], default: float) -> float:
+    return default if value is None else value
 
 
 def impact_values(record: ImpactRecord) -> Tuple[float, ...]:
@@ -79,7 +97,9 @@ def impact_values(record: ImpactRecord) -> Tuple[float, ...]:
     return (float(i.step), i.time, i.theta_minus, i.theta_dot_minus, i.theta_plus,
             i.theta_dot_plus, i.period, 1.0 if i.direction == FORWARD else -1.0, i.alpha,
             i.phi, i.alpha_next, i.phi_next, record.mass, record.leg_length, record.gravity,
-            1.0 if record.model == 'linear' else 0.0, float(record.run_id))
+            1.0 if record.model == 'linear' else 0.0, float(record.run_id),
+            _or(record.mass_next, record.mass), _or(record.leg_length_next, record.leg_length),
+            _or(record.gravity_next, record.gravity))
 
 
 class MessageFormatError(ValueError):
@@ -94,7 +114,7 @@ def parse_impact(msg: Any) -> ImpactRecord:
         raise MessageFormatError(
             f'impact message has {len(names)} names but {len(values)} values')
     data: Dict[str, float] = dict(zip(names, values))
-    missing = [f for f in IMPACT_FIELDS if f not in data]
+    missing = [f for f in IMPACT_FIELDS if f not in data and f not in OPTIONAL_IMPACT_FIELDS]
     if missing:
         raise MessageFormatError(f'impact message lacks fields {missing}')
     impact = Impact(step=int(data['step']), time=data['time'],
@@ -107,7 +127,9 @@ def parse_impact(msg: Any) -> ImpactRecord:
     return ImpactRecord(impact=impact, mass=data['mass'], leg_length=data['leg_length'],
                         gravity=data['gravity'],
                         model='linear' if data['linear_model'] > 0.5 else 'nonlinear',
-                        run_id=int(data['run_id']))
+                        run_id=int(data['run_id']), mass_next=data.get('mass_next'),
+                        leg_length_next=data.get('leg_length_next'),
+                        gravity_next=data.get('gravity_next'))
 
 
 def stamp_to_seconds(stamp: Any) -> float:

@@ -236,9 +236,12 @@ def _make_node_class() -> type:
                 impact = self._sim.step()
                 if impact is None:
                     break
+                nxt = self._sim.params
                 record = wire.ImpactRecord(
                     impact=impact, mass=st.params.mass, leg_length=st.params.leg_length,
-                    gravity=st.params.gravity, model=self._sim.model, run_id=self._run_id)
+                    gravity=st.params.gravity, model=self._sim.model, run_id=self._run_id,
+                    mass_next=nxt.mass, leg_length_next=nxt.leg_length,
+                    gravity_next=nxt.gravity)
                 self._pub_impact.publish(wire.build_impact(record))
                 self._status_dirty = True
                 max_steps = self._values['max_steps']

@@ -288,8 +288,10 @@ def test_pipeline_energies_independent_of_interleaving():
             sim.request_params(p2)
         impacts.append(sim.step())
         stances.append(sim.stance)
-    # ImpactRecord carries one mass; the change shows up from step 5 on.
-    recs = [ImpactRecord(i, p2.mass if i.step > 4 else 1.0, 1.0, 9.81, mdl, 5)
+    # The record carries the mass of the stance that ended and of the one
+    # that begins (as the simulator publishes it): the change is at impact 4.
+    recs = [ImpactRecord(i, p2.mass if i.step > 4 else 1.0, 1.0, 9.81, mdl, 5,
+                         mass_next=p2.mass if i.step >= 4 else 1.0)
             for i in impacts]
     t = np.concatenate([np.linspace(s.t0, s.t_end, 7)[1:-1] for s in stances[:8]])
     samples = [(ti,) + tuple(float(x) for x in st.sample(ti))
@@ -312,17 +314,17 @@ def test_pipeline_energies_independent_of_interleaving():
     for o, (ti, _, v) in zip(out_a, samples):
         expected = p2.mass if ti > recs[3].impact.time else 1.0
         assert o['kinetic'] == pytest.approx(0.5 * expected * v * v, rel=1e-12)
-    # B equals A, except in the stance right after the mass change (its samples
-    # arrive before the impact that ends it) and before the first impact.
-    t4, t5 = recs[3].impact.time, recs[4].impact.time
+    # B equals A everywhere after the first impact (before it, B knows no
+    # parameters yet): also in the stance right after the mass change, whose
+    # samples arrive before the impact that ends it (mass_next of impact 4).
     compared = 0
     for oa, ob, (ti, _, _) in zip(out_a, out_b, samples):
         if ti < recs[0].impact.time:
             assert ob is None
-        elif not t4 < ti < t5:
+        else:
             assert oa == ob
             compared += 1
-    assert compared > 20
+    assert compared > 30
     # The array form gives the same values.
     arr = a.on_joint_state(np.array(times), np.array([s[1] for s in samples]),
                            np.zeros(len(samples)), np.array([s[2] for s in samples]))

@@ -137,7 +137,8 @@ def test_atomic_change_takes_effect_at_next_impact():
         lis = Listener(t)
         lis.wait_connected()
         lis.wait_impacts(3)
-        [result] = set_parameters(t, 'simulator', {'alpha': new_alpha, 'phi': new_phi},
+        [result] = set_parameters(t, 'simulator',
+                                  {'alpha': new_alpha, 'phi': new_phi, 'mass': 2.0},
                                   atomically=True)
         assert result.successful, result.reason
         t.spin_until(lambda: any(r.impact.alpha == new_alpha for r in lis.impacts[-3:]),
@@ -152,6 +153,9 @@ def test_atomic_change_takes_effect_at_next_impact():
     # The switching impact uses the old alpha (its stance), starts the new stance.
     assert (switch.alpha, switch.phi) == (ALPHA0, PHI0)
     assert (switch.alpha_next, switch.phi_next) == (new_alpha, new_phi)
+    # m, l, g travel the same way: the ended stance's and the next one's.
+    assert (got[k].mass, got[k].mass_next) == (1.0, 2.0)
+    assert all(r.mass == 2.0 == r.params_next.mass for r in got[k + 1:])
     assert switch.theta_dot_plus == pytest.approx(math.cos(ALPHA0) * switch.theta_dot_minus,
                                                   rel=ROUND_OFF)
     assert switch.theta_plus == pytest.approx(new_phi - new_alpha / 2.0, abs=ROUND_OFF)
@@ -287,7 +291,8 @@ def test_analyzer_follows_atomic_change():
                      TIMEOUT, 'the analyzer on /joint_states')
         lis.resume()
         lis.wait_impacts(5)
-        [result] = set_parameters(t, 'simulator', {'alpha': new_alpha, 'phi': new_phi},
+        [result] = set_parameters(t, 'simulator',
+                                  {'alpha': new_alpha, 'phi': new_phi, 'mass': 2.0},
                                   atomically=True)
         assert result.successful, result.reason
         t.spin_until(lambda: sum(r.impact.alpha == new_alpha for r in lis.impacts) >= 20,

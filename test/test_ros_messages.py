@@ -1,0 +1,48 @@
+"""The wire format of /rimless/impact round-trips exactly and stays self-describing."""
+
+import math
+
+import pytest
+from rimless_ros import model, ros_messages as wire
+from rimless_ros.params import WheelParams
+
+
+def _record(**kw):
+    p1 = WheelParams(math.pi / 6, 0.1)
+    sim = model.HybridSimulator(p1, 'nonlinear')
+    sim.request_params(p1.replace(alpha=0.6, phi=0.12, mass=2.5))
+    impact = sim.step()
+    return wire.ImpactRecord(impact=impact, mass=1.0, leg_length=1.0, gravity=9.81,
+                             model='nonlinear', run_id=123456789, **kw)
+
+
+def test_impact_round_trip_is_exact_and_labelled():
+    record = _record(mass_next=2.5, leg_length_next=1.0, gravity_next=9.81)
+    msg = wire.build_impact(record)
+    assert list(msg.name) == list(wire.IMPACT_FIELDS)
+    assert wire.seconds_to_stamp_fields(record.impact.time) == (
+        msg.header.stamp.sec, msg.header.stamp.nanosec)
+    back = wire.parse_impact(msg)
+    assert back == record
+    assert back.params.mass == 1.0 and back.params_next.mass == 2.5
+    assert (back.params_next.alpha, back.params_next.phi) == (0.6, 0.12)
+
+
+def test_records_without_next_fields_default_to_the_current_values():
+    msg = wire.build_impact(_record())
+    keep = [k for k, name in enumerate(msg.name) if name not in wire.OPTIONAL_IMPACT_FIELDS]
+    msg.name = [msg.name[k] for k in keep]
+    msg.position = [msg.position[k] for k in keep]
+    back = wire.parse_impact(msg)
+    assert back.params_next.mass == back.params.mass == 1.0
+
+
+def test_malformed_impact_is_a_clear_error():
+    msg = wire.build_impact(_record())
+    msg.name = msg.name[:3]
+    with pytest.raises(wire.MessageFormatError, match='names but'):
+        wire.parse_impact(msg)
+    msg = wire.build_impact(_record())
+    msg.name = ['x'] * len(msg.name)
+    with pytest.raises(wire.MessageFormatError, match='lacks fields'):
+        wire.parse_impact(msg)
