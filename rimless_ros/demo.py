@@ -27,6 +27,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from rimless_ros import ros_messages as wire
+from rimless_ros.model import AT_REST, FLIGHT
 from rimless_ros.params import MODELS, ParameterError, WheelParams
 from rimless_ros.process import Child, node_command, ros_param_args, stop_all
 
@@ -100,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     children: List[Child] = []
     try:
         children = _start_children(args)
-        segments = _follow(args, changes, children)
+        result = _follow(args, changes, children)
     except DemoError as exc:
         sys.stderr.write(f'rimless demo: error: {exc}\n')
         return 1
@@ -112,11 +113,16 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         stop_all(children)
         signal.signal(signal.SIGTERM, previous_term)
+    segments, status = result
     if args.json:
         from rimless_ros.cli import print_json
-        print_json({'steps': args.steps, 'segments': segments})
+        print_json({'steps': args.steps, 'status': status.get('status', 'walking'),
+                    'reason': status.get('reason', ''), 'segments': segments})
     else:
         print(format_segments(segments))
+        if status.get('status') in (AT_REST, FLIGHT):
+            print(f'status: {status["status"]} after step {status.get("step", "?")}: '
+                  f'{status.get("reason", "")}')
     return 0
 
 
@@ -153,8 +159,13 @@ def _check_children(children: Sequence[Child]) -> None:
 
 
 def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
-            children: Sequence[Child]) -> List[Dict[str, Any]]:
-    """Drive the run through an rclpy node of its own; return the analyzer's segments."""
+            children: Sequence[Child]) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
+    """
+    Drive the run through an rclpy node of its own.
+
+    Returns the analyzer's segments and the simulator's terminal status
+    (``at_rest`` / ``flight`` with its reason; empty while walking).
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -190,12 +201,17 @@ class _Driver:
         self.last_step = 0
         self.run_id: Optional[int] = None
         self.last_summary: Dict[str, str] = {}
+        self.status: Dict[str, str] = {}
         self.last_impact_wall = time.monotonic()
         latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(JointState, wire.TOPIC_IMPACT, self._on_impact, latched)
         node.create_subscription(DiagnosticStatus, wire.ANALYSIS_PREFIX + 'summary',
                                  self._on_summary, 100)
+        status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS, self._on_status,
+                                 status_qos)
         self.pause = node.create_client(SetBool, '/simulator/pause')
         self.set_atomic = node.create_client(SetParametersAtomically,
                                              '/simulator/set_parameters_atomically')
@@ -214,6 +230,15 @@ class _Driver:
 
     def _on_summary(self, msg: Any) -> None:
         self.last_summary = {kv.key: kv.value for kv in msg.values}
+
+    def _on_status(self, msg: Any) -> None:
+        self.status = wire.parse_status(msg)
+
+    def terminal(self) -> bool:
+        """Tell whether the simulator reported at_rest or flight for this run."""
+        status = self.status
+        same_run = self.run_id is None or status.get('run_id') == str(self.run_id)
+        return same_run and status.get('status') in (AT_REST, FLIGHT)
 
     # -- helpers -----------------------------------------------------------
     def _spin_until(self, predicate: Any, timeout: float, what: str) -> None:
@@ -241,7 +266,7 @@ class _Driver:
             sys.stderr.flush()
 
     # -- the run -----------------------------------------------------------
-    def run(self) -> List[Dict[str, Any]]:
+    def run(self) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
         node = self.node
         # The analyzer must be subscribed before the (volatile) joint states flow.
         self._spin_until(lambda: node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1
@@ -250,8 +275,11 @@ class _Driver:
         self._call(self.pause, self.setbool_type.Request(data=False), '/simulator/pause')
         shown = -1
         while self.last_step < self.args.steps:
-            self._spin_until(lambda: self.last_step != shown or self._stalled(), STALL_TIMEOUT,
-                             'impacts')
+            self._spin_until(lambda: self.last_step != shown or self._stalled()
+                             or self.terminal(), STALL_TIMEOUT, 'impacts')
+            if self.terminal():
+                # The wheel came to rest or lifted off: a result, not a failure.
+                break
             if self._stalled():
                 raise DemoError(f'no impact for {STALL_TIMEOUT:g} s after step '
                                 f'{self.last_step}; the wheel stopped walking (try a steeper '
@@ -262,7 +290,7 @@ class _Driver:
             self._progress()
         segments = self._wait_for_analysis()
         self._progress(final=True)
-        return segments
+        return segments, (self.status if self.terminal() else {})
 
     def _stalled(self) -> bool:
         return time.monotonic() - self.last_impact_wall > STALL_TIMEOUT
@@ -284,10 +312,11 @@ class _Driver:
             segments = [s for s in json.loads(response.message or '[]')
                         if self.run_id is None or s.get('run_id') == self.run_id]
             done = max((s.get('last_step') or 0 for s in segments), default=0)
-            if done >= self.args.steps:
+            target = min(self.args.steps, self.last_step)
+            if done >= target:
                 return segments
             if time.monotonic() > deadline:
-                raise DemoError(f'the analyzer reported {done} of {self.args.steps} impacts')
+                raise DemoError(f'the analyzer reported {done} of {target} impacts')
             # Poll again after a short spin (keeps the subscriptions serviced).
             poll_end = time.monotonic() + 0.2
             self._spin_until(lambda: time.monotonic() > poll_end, 1.0, 'the analyzer')

@@ -77,3 +77,19 @@ def test_demo_bad_input_is_one_line():
         code = proc.wait(TIMEOUT)
     assert code == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and 'alpha' in proc.stderr
+
+
+def test_demo_below_phi_min_ends_at_rest():
+    """No gait (phi < phi_min): the demo reports at_rest with the steps done, exit 0."""
+    from rimless_ros import theory
+    alpha = math.pi / 6
+    phi = 0.5 * theory.phi_min(alpha, 'nonlinear')
+    with _demo('--steps', '50', '--alpha', repr(alpha), '--phi', repr(phi), '--json') as proc:
+        code = proc.wait(TIMEOUT)
+    assert code == 0, proc.output()
+    data = json.loads(proc.stdout)
+    assert data['status'] == 'at_rest' and 'kinetic energy is below' in data['reason']
+    last = max(s['last_step'] for s in data['segments'])
+    assert 0 < last < 50
+    # The analyzer has no theory to compare with: no gait exists there.
+    assert all(s['theta_dot_minus_eq'] is None for s in data['segments'])
