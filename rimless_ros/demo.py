@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -170,6 +171,10 @@ def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
+    # The demo's own node lives on the children's graph: loopback discovery only
+    # (process.ros_env forces the same for them).
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_STATIC_PEERS', None)
     context = Context()
     # Our own SIGINT handling (KeyboardInterrupt): the children must be stopped.
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
