@@ -30,6 +30,7 @@ define make_venv
 	$(1)/bin/python -m pip install -q -c $(3) -r $(2) -r requirements/base.txt -r requirements/test.txt
 	$(1)/bin/python -m pip install -q -c $(3) --no-build-isolation --no-deps -e .
 	$(call link_share,$(1))
+	$(1)/bin/rerun analytics disable >/dev/null  # the viewer must not phone home
 	touch $(1)/.stamp
 endef
 
