@@ -168,16 +168,19 @@ class AnalysisPipeline:
 
     def _energies_grouped(self, t_arr: np.ndarray, th: np.ndarray,
                           v: np.ndarray) -> Dict[str, Any]:
-        """Return the energies of samples that span impacts, per stance parameters."""
-        groups: Dict[int, List[int]] = {}
-        keys = {}
-        for i, ti in enumerate(t_arr.tolist()):
-            p = self.params_at(ti)
-            keys.setdefault(id(p), p)
-            groups.setdefault(id(p), []).append(i)
+        """
+        Return the energies of samples that span impacts, per stance parameters.
+
+        Vectorized: k = number of known impacts at or before each sample
+        (as :meth:`params_at`), one :func:`energies` call per distinct k.
+        """
+        k = np.searchsorted(np.asarray(self._times), t_arr, side='right')
+        n = len(self._times)
         out: Dict[str, Any] = {}
-        for pid, idx in groups.items():
-            part = energies(keys[pid], th[idx], v[idx])
+        for kk in np.unique(k).tolist():
+            params = self._ended[kk] if kk < n else self._next[kk - 1]
+            idx = k == kk
+            part = energies(params, th[idx], v[idx])
             for name, val in part.items():
                 out.setdefault(name, np.full(t_arr.shape, math.nan))[idx] = val
         return out
@@ -191,8 +194,11 @@ class AnalysisPipeline:
         nothing.
         """
         try:
-            result = self.analyzer.consume(record)
+            # Validate both stances' parameters before the analyzer stores the
+            # record: a rejected record must leave every state untouched.
+            params = record.params
             params_next = record.params_next
+            result = self.analyzer.consume(record)
         except ValueError as exc:
             self.rejected += 1
             text = f'impact record rejected (step {record.impact.step}): {exc}'
@@ -205,7 +211,7 @@ class AnalysisPipeline:
         k = bisect.bisect_right(self._times, t)
         self._times.insert(k, t)
         self._next.insert(k, params_next)
-        self._ended.insert(k, record.params)
+        self._ended.insert(k, params)
         self.impacts += 1
         self.last_analysis = result
         self._sink_call('log_impact', record, result)

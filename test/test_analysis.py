@@ -244,6 +244,52 @@ def test_invalid_record_rejected_without_state_change():
     assert res.segment == 0 and res.q_bar_est is not None
 
 
+def test_invalid_next_params_rejected_without_state_change():
+    # alpha_next = 0 (invalid) must be rejected before the analyzer stores
+    # the record: re-sending the valid record then continues the segment.
+    mdl = 'linear'
+    p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
+    recs = records(model.simulate(p, mdl, 6).impacts, mdl)
+    bad = replace(recs[3], impact=replace(recs[3].impact, alpha_next=0.0))
+    events = []
+    pipe = AnalysisPipeline(log=lambda level, text: events.append((level, text)))
+    for r in recs[:3]:
+        pipe.on_impact(r)
+    before = pipe.analyzer.segment_summaries()
+    assert pipe.on_impact(bad) is None
+    assert pipe.rejected == 1 and pipe.impacts == 3 and 'alpha must be in' in events[-1][1]
+    assert pipe.analyzer.segment_summaries() == before
+    assert pipe.params_at(recs[3].impact.time + 1.0) == recs[2].params_next
+    res = pipe.on_impact(recs[3])
+    assert res.segment == 0 and res.q_bar_est is not None and res.events == ()
+    assert pipe.analyzer.segments == 1 and pipe.impacts == 4
+
+
+def test_grouped_energies_equal_per_sample():
+    # A batch that spans several impacts (and samples before the first and
+    # after the last) gives exactly the per-sample values.
+    mdl = 'nonlinear'
+    p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl), mass=2.0, leg_length=0.7)
+    sim = model.simulate(p, mdl, 6)
+    recs = records(sim.impacts[1:4], mdl, mass=2.0, leg_length=0.7)
+    recs = [replace(r, mass_next=3.0) if r.impact.step == 4 else r for r in recs]
+    pipe = AnalysisPipeline()
+    for r in recs:
+        pipe.on_impact(r)
+    t = np.linspace(sim.stances[0].t0, sim.stances[5].t_end, 301)
+    theta = np.linspace(-0.3, 0.3, t.size)
+    v = np.linspace(0.5, 1.5, t.size)
+    batch = pipe.on_joint_state(t, theta, theta, v)
+    for key in batch:
+        single = [pipe.on_joint_state(ti, a, a, b)[key] for ti, a, b in zip(t, theta, v)]
+        np.testing.assert_array_equal(batch[key], single)
+    after = t > recs[-1].impact.time
+    np.testing.assert_allclose(batch['kinetic'][after], 0.5 * 3.0 * 0.49 * v[after] ** 2,
+                               rtol=1e-15)
+    np.testing.assert_allclose(batch['kinetic'][~after], 0.5 * 2.0 * 0.49 * v[~after] ** 2,
+                               rtol=1e-15)
+
+
 @pytest.mark.parametrize('mdl,key', [('linear', 'energy_linearized'),
                                      ('nonlinear', 'energy_nonlinear')])
 def test_energy_constant_within_stance(mdl, key):
