@@ -28,8 +28,8 @@ an impact first flushes the samples at t <= its time, and the later ones stay
 buffered until after it.  So every sample is analysed (and drawn) with the
 stance it belongs to whatever the arrival order across topics, and the
 results equal those of per-message processing in publish order, i.e. of the
-bag replay (the pipeline looks parameters up by sample time; its docstring
-names the one exception, a change of m, l or g).  Every received sample enters
+bag replay (the pipeline looks parameters up by sample time).  Every
+well-formed received sample enters
 the analysis and the Rerun log; only the two energy plot topics are
 decimated.  Impacts stay per message (lossless, in order).
 
@@ -37,7 +37,8 @@ Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
 ``rerun_path``, ``rerun_url``, ``noise_floor`` (relative),
 ``abs_noise_floor`` [rad/s], ``energy_publish_rate`` [Hz of wall time]).
 ``/diagnostics`` also carries the joint-state counters (status
-'rimless analyzer joint states': received, analysed, energy messages).
+'rimless analyzer joint states': received, analysed, malformed (ignored:
+non-finite values or not the documented layout), energy messages).
 Services: ``~/reset`` (std_srvs/Trigger) clears the analysis; ``~/summary``
 (std_srvs/Trigger) returns the segment summaries as JSON in ``message``.
 ``use_sim_time`` defaults to true (the node runs on ``/clock``).
@@ -219,6 +220,7 @@ def _node_class() -> type:
                 abs_floor=self._abs_floor, rel_floor=self._rel_floor, log=self._log)
             self._clear_buffer()
             self._received = 0  # /joint_states samples received (this process)
+            self._malformed = 0  # messages ignored: not finite, or not the documented layout
             self._analysed = 0  # ... that entered the analysis (parameters known)
             self._energy_published = 0  # energy_kinetic messages published
             self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
@@ -343,7 +345,8 @@ def _node_class() -> type:
         def _append(self, msg: Any) -> None:
             """Append one /joint_states sample to the buffer (no other per-message work)."""
             names = msg.name
-            if len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1:
+            if (len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1
+                    and len(msg.position) >= 2):
                 # The simulator's layout (ros_messages.build_joint_state): no list copies.
                 pos = msg.position
                 self._buf_t.append(rm.stamp_to_seconds(msg.header.stamp))
@@ -380,6 +383,14 @@ def _node_class() -> type:
                 return
             t, theta, wheel, theta_dot = (np.array(b, dtype=float) for b in self._buffers())
             self._clear_buffer()
+            # A foreign publisher may send NaN/inf: such samples are counted and
+            # dropped here, in one vectorized test, not per message.
+            finite = np.isfinite(t) & np.isfinite(theta) & np.isfinite(theta_dot)
+            if not finite.all():
+                self._malformed += int((~finite).sum())
+                t, theta, wheel, theta_dot = (c[finite] for c in (t, theta, wheel, theta_dot))
+                if not t.size:
+                    return
             if until is not None:
                 later = t > until
                 if later.any():
@@ -423,7 +434,9 @@ def _node_class() -> type:
             try:
                 record = rm.parse_impact(msg)
             except rm.MessageFormatError as exc:
-                self.get_logger().warning(f'ignoring a malformed {rm.TOPIC_IMPACT}: {exc}')
+                self._malformed += 1
+                self.get_logger().warning(f'ignoring a malformed {rm.TOPIC_IMPACT}: {exc}',
+                                          throttle_duration_sec=5.0)
                 return
             # The samples of the stance this impact ends first, the later ones
             # after it: each is analysed and drawn with its own stance, whatever
@@ -495,7 +508,7 @@ def _node_class() -> type:
                                         hardware_id='rimless_ros')
             counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
                 ('received', self._received), ('analysed', self._analysed),
-                ('buffered', len(self._buf_t)),
+                ('buffered', len(self._buf_t)), ('malformed', self._malformed),
                 ('energy_messages', self._energy_published),
                 ('energy_publish_rate', repr(self._energy_rate)))]
             array.status.append(counters)

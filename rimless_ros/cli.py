@@ -383,6 +383,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """Return the first line of ``text`` (messages stay one line)."""
+    return text.strip().splitlines()[0] if text.strip() else ''
+
+
 def _external(module: str, attr: str) -> Optional[Callable[..., Any]]:
     try:
         return getattr(importlib.import_module(module), attr)
@@ -410,6 +415,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:
+        # A file or device problem the command did not foresee: say which.
+        where = f' ({exc.filename})' if getattr(exc, 'filename', None) else ''
+        sys.stderr.write(f'rimless {args.command}: error: {exc.strerror or exc}{where}\n')
+        return 1
+    except Exception as exc:  # noqa: B902 - last resort: one line, never a traceback
+        sys.stderr.write(f'rimless {args.command}: internal error: {type(exc).__name__}: '
+                         f'{_one_line(str(exc))} (please report it)\n')
+        return 1
 
 
 if __name__ == '__main__':

@@ -117,6 +117,13 @@ def parse_impact(msg: Any) -> ImpactRecord:
     missing = [f for f in IMPACT_FIELDS if f not in data and f not in OPTIONAL_IMPACT_FIELDS]
     if missing:
         raise MessageFormatError(f'impact message lacks fields {missing}')
+    bad = [f for f in IMPACT_FIELDS if f in data and not math.isfinite(data[f])]
+    if bad:
+        raise MessageFormatError(f'impact message has non-finite {bad}')
+    for name in ('step', 'run_id'):
+        if data[name] != int(data[name]):
+            raise MessageFormatError(f'impact message has a non-integer {name} '
+                                     f'({data[name]!r})')
     impact = Impact(step=int(data['step']), time=data['time'],
                     theta_minus=data['theta_minus'], theta_dot_minus=data['theta_dot_minus'],
                     theta_plus=data['theta_plus'], theta_dot_plus=data['theta_dot_plus'],
@@ -148,7 +155,8 @@ def parse_joint_state(msg: Any) -> Optional[Tuple[float, float, float, float]]:
     Decode ``/joint_states`` -> (t [s], theta, wheel_rotation, theta_dot), or None.
 
     Returns None for a JointState that does not carry the ``stance_leg`` joint
-    (another publisher on the same topic).
+    with a position and a velocity (another publisher on the same topic).
+    ``wheel_rotation`` is NaN if the ``wheel`` joint is absent.
     """
     names = list(msg.name)
     if JOINT_NAMES[0] not in names:
@@ -156,9 +164,14 @@ def parse_joint_state(msg: Any) -> Optional[Tuple[float, float, float, float]]:
     k = names.index(JOINT_NAMES[0])
     pos = list(msg.position)
     vel = list(msg.velocity)
+    if k >= len(pos) or k >= len(vel):
+        # JointState allows empty arrays; without theta and theta_dot (the
+        # energies need both) the sample is of no use.
+        return None
     theta = float(pos[k])
-    theta_dot = float(vel[k]) if k < len(vel) else math.nan
-    wheel = float(pos[names.index(JOINT_NAMES[1])]) if JOINT_NAMES[1] in names else math.nan
+    theta_dot = float(vel[k])
+    w = names.index(JOINT_NAMES[1]) if JOINT_NAMES[1] in names else len(pos)
+    wheel = float(pos[w]) if w < len(pos) else math.nan
     return stamp_to_seconds(msg.header.stamp), theta, wheel, theta_dot
 
 

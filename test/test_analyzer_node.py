@@ -326,3 +326,44 @@ def test_bad_parameters_one_line_exit_2(params, needle):
     assert rc == 2, proc.output()
     assert needle in proc.stderr and 'Traceback' not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.output()
+
+
+def test_foreign_and_malformed_messages_are_ignored(harness, run):
+    """Empty arrays, NaN and foreign layouts on our topics: counted, never a crash."""
+    from sensor_msgs.msg import JointState
+    p, impacts, stances = run
+    with start_analyzer(params={'energy_publish_rate': 0.0}) as proc:
+        harness.wait_for_analyzer('analyzer')
+        harness.publish_status(p)
+        harness.publish_impacts(impacts[:5], p)
+        harness.wait_summary_step(5)
+        # Legal JointStates that carry no usable sample, and a NaN one.
+        empty = JointState(name=['stance_leg', 'wheel'])
+        other = JointState(name=['elbow'], position=[1.0], velocity=[0.0])
+        nan_state = rm.build_joint_state(stances[5].t0, math.nan, 0.0, 1.0)
+        for msg in (empty, other, nan_state):
+            harness.joint_pub.publish(msg)
+        # Impacts: NaN step, too few values, foreign names.
+        bad = rm.build_impact(rm.ImpactRecord(impact=impacts[5], mass=1.0, leg_length=1.0,
+                                              gravity=9.81, model=MODEL, run_id=RUN_ID))
+        bad.position[0] = math.nan
+        short = JointState(name=list(rm.IMPACT_FIELDS), position=[1.0])
+        foreign = JointState(name=['a', 'b'], position=[1.0, 2.0])
+        for msg in (bad, short, foreign):
+            harness.impact_pub.publish(msg)
+        # The node survives and goes on analysing well-formed messages.
+        harness.publish_impacts(impacts[5:8], p)
+        harness.wait_summary_step(8)
+        st = stances[8]
+        t = st.t0 + 0.5 * st.duration
+        th, v = (float(x) for x in st.sample(t))
+        harness.joint_pub.publish(rm.build_joint_state(t, th, th, v))
+        harness.tn.spin_until(lambda: len(harness.values['energy_kinetic']) >= 1, TIMEOUT,
+                              'the energy of the good sample')
+        assert proc.poll() is None, proc.output()
+        assert [m.data for m in harness.values['energy_kinetic']] == pytest.approx(
+            [0.5 * p.mass * p.leg_length ** 2 * v * v], rel=1e-12)
+        counters = joint_state_counters(harness, 'analyzer')
+        assert int(counters['malformed']) >= 4, counters
+        assert_clean_exit(proc, signal.SIGTERM)
+    assert 'Traceback' not in proc.stderr

@@ -145,3 +145,15 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
     assert len(lines) == 1, proc.stderr
     assert needle in lines[0]
     assert 'Traceback' not in proc.stderr
+
+
+def test_unforeseen_errors_are_one_line_not_a_traceback(monkeypatch, capsys):
+    """The last-resort handler: an unexpected exception becomes one line and exit 1."""
+    from rimless_ros import cli, theory as th
+
+    def broken(_params):
+        raise RuntimeError('boom\nsecond line')
+    monkeypatch.setattr(th, 'summary', broken)
+    assert cli.main(['theory', '--alpha', '0.5', '--phi', '0.1']) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'internal error: RuntimeError: boom' in err

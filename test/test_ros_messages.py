@@ -46,3 +46,28 @@ def test_malformed_impact_is_a_clear_error():
     msg.name = ['x'] * len(msg.name)
     with pytest.raises(wire.MessageFormatError, match='lacks fields'):
         wire.parse_impact(msg)
+
+
+@pytest.mark.parametrize('field,value', [('step', math.nan), ('run_id', math.inf),
+                                         ('theta_dot_minus', math.nan), ('step', 2.5)])
+def test_non_finite_or_fractional_values_are_format_errors(field, value):
+    msg = wire.build_impact(_record())
+    position = list(msg.position)
+    position[wire.IMPACT_FIELDS.index(field)] = value
+    msg.position = position
+    with pytest.raises(wire.MessageFormatError, match=field):
+        wire.parse_impact(msg)
+
+
+def test_joint_states_without_the_values_are_not_samples():
+    from sensor_msgs.msg import JointState
+    assert wire.parse_joint_state(JointState(name=['stance_leg', 'wheel'])) is None
+    assert wire.parse_joint_state(JointState(name=['elbow'], position=[1.0],
+                                             velocity=[0.0])) is None
+    msg = wire.build_joint_state(1.25, 0.1, 0.7, -0.3)
+    assert wire.parse_joint_state(msg) == (1.25, 0.1, 0.7, -0.3)
+    msg.name = ['stance_leg']
+    msg.position = [0.1]
+    msg.velocity = [-0.3]
+    t, theta, wheel, theta_dot = wire.parse_joint_state(msg)
+    assert (t, theta, theta_dot) == (1.25, 0.1, -0.3) and math.isnan(wheel)
