@@ -67,8 +67,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from rimless_ros import theory
+from rimless_ros.analysis import energies as stance_energies, Theory
 from rimless_ros.model import initial_foot, next_foot
-from rimless_ros.params import ParameterError, WheelParams
+from rimless_ros.params import WheelParams
+from rimless_ros.pipeline import params_from_status
 
 MODES = ('off', 'file', 'grpc')
 DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
@@ -425,7 +427,7 @@ class RerunLogger:
             return
         word = str(status.get('status', status.get('message', '?')))
         reason = str(status.get('reason', ''))
-        params = _params_from_status(status)
+        params = params_from_status(status)
         run_id = status.get('run_id')
         if params is not None and run_id not in (None, '') and str(run_id) != self._run_id:
             self.flush()
@@ -589,6 +591,22 @@ class RerunLogger:
         starts = np.array([s.t0 for s in self._segments])
         return np.clip(np.searchsorted(starts, t, side='right') - 1, 0, len(starts) - 1)
 
+    def _energies(self, idx: np.ndarray, theta: np.ndarray,
+                  theta_dot: np.ndarray) -> Dict[str, np.ndarray]:
+        """
+        Return the :data:`ENERGY_KEYS` energies [J] of samples in stances ``idx``.
+
+        :func:`rimless_ros.analysis.energies` (eqs. 3.005, 3.01, 3.03) with
+        the m, l, g of each sample's stance, one call per stance.
+        """
+        out = {key: np.full(theta.shape, np.nan) for key in ENERGY_KEYS}
+        for i in np.unique(idx).tolist():
+            mask = idx == i
+            part = stance_energies(self._segments[i].params, theta[mask], theta_dot[mask])
+            for key, value in part.items():
+                out[ENERGY_ALIASES.get(key, key)][mask] = value
+        return out
+
     def _send_samples(self, t: np.ndarray, theta: np.ndarray, wheel: np.ndarray,
                       theta_dot: np.ndarray, energies: Dict[str, np.ndarray]) -> None:
         """Send one batch: time series, phase trail and (if the foot is known) the wheel."""
@@ -609,29 +627,30 @@ class RerunLogger:
         rec.send_columns('plots/angle/theta_dot', indexes=times,
                          columns=rr.Scalars.columns(scalars=theta_dot))
         energies = {ENERGY_ALIASES.get(key, key): value for key, value in energies.items()}
-        if have_segments:
-            mass, ell, grav = seg['mass'][idx], seg['leg_length'][idx], seg['gravity'][idx]
-            kin = 0.5 * mass * ell * ell * theta_dot * theta_dot
-            pmax = mass * grav * ell
-            p_lin = pmax * (1.0 - 0.5 * theta * theta)
-            p_nl = pmax * np.cos(theta)
-            computed = {'kinetic': kin, 'potential': p_nl, 'potential_linearized': p_lin,
-                        'linearized': kin + p_lin, 'nonlinear': kin + p_nl}
-            for key, value in computed.items():
+        missing = [key for key in ENERGY_KEYS
+                   if key not in energies or np.isnan(energies[key]).any()]
+        if have_segments and missing:
+            # Only samples logged without energies (a caller other than the
+            # pipeline) need them computed, from the stance each belongs to.
+            computed = self._energies(idx, theta, theta_dot)
+            for key in missing:
                 given = energies.get(key)
-                energies[key] = value if given is None else np.where(
-                    np.isnan(given), value, given)
+                energies[key] = computed[key] if given is None else np.where(
+                    np.isnan(given), computed[key], given)
         for key, value in energies.items():
             if key not in ENERGY_KEYS:
                 continue
             rec.send_columns(f'plots/energy/{key}', indexes=times,
                              columns=rr.Scalars.columns(scalars=value))
-        omega = seg['omega'][idx] if have_segments else np.full(len(t), math.sqrt(9.81))
+        if not have_segments:
+            # No parameters known yet: omega = sqrt(g/l) is unknown, so the
+            # phase trail (theta_dot / omega) and the wheel wait for them.
+            return
+        omega = seg['omega'][idx]
         rec.send_columns('phase/trajectory', indexes=times,
                          columns=rr.Points2D.columns(
                              positions=np.stack([theta, -theta_dot / omega], axis=1)))
-        if have_segments:
-            self._send_wheel(t, theta, wheel, idx, times)
+        self._send_wheel(t, theta, wheel, idx, times)
         # Keep the most recent samples, to re-send their wheel if an impact arrives late.
         last = self._last_sent
         window = RESEND_WINDOW
@@ -650,17 +669,23 @@ class RerunLogger:
         seg = self._segment_table()
         foot_x, foot_z = seg['foot_x'][idx], seg['foot_z'][idx]
         alpha, ell = seg['alpha'][idx], seg['leg_length'][idx]
-        n = spoke_count(float(alpha[-1]))
-        geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, n)
-        rows = len(t)
+        geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, 1)
         hub = to_view(geo['hub_x'], geo['hub_z'])
-        ends = to_view(geo['end_x'], geo['end_z'])
-        spokes = np.empty((rows, n, 2, 2))
-        spokes[:, :, 0, :] = hub[:, None, :]
-        spokes[:, :, 1, :] = ends
-        rec.send_columns('world/wheel/spokes', indexes=times, columns=rr.LineStrips2D.columns(
-            strips=strips_array(spokes.reshape(rows * n, 2, 2))).partition(np.full(rows, n)))
-        stance = spokes[:, 0, :, :]
+        # The spoke count n = round(2 pi / alpha) follows alpha: draw each run
+        # of samples with one n (the stances between alpha changes) separately.
+        counts = np.array([spoke_count(a) for a in seg['alpha'].tolist()])[idx]
+        cuts = np.flatnonzero(np.diff(counts)) + 1
+        if len(cuts) == 0:
+            self._send_spokes(theta, foot_x, foot_z, alpha, ell, int(counts[0]), times)
+        else:
+            steps = seg['step'][idx]
+            for lo, hi in zip(np.r_[0, cuts].tolist(), np.r_[cuts, len(t)].tolist()):
+                part = [rr.TimeColumn('sim_time', duration=t[lo:hi]),
+                        rr.TimeColumn('step', sequence=steps[lo:hi])]
+                self._send_spokes(theta[lo:hi], foot_x[lo:hi], foot_z[lo:hi], alpha[lo:hi],
+                                  ell[lo:hi], int(counts[lo]), part)
+        rows = len(t)
+        stance = np.stack([hub, to_view(geo['end_x'][:, 0], geo['end_z'][:, 0])], axis=1)
         rec.send_columns('world/wheel/stance_leg', indexes=times,
                          columns=rr.LineStrips2D.columns(strips=strips_array(stance)))
         marker = np.stack([hub, to_view(geo['mark_x'], geo['mark_z'])], axis=1)
@@ -674,6 +699,19 @@ class RerunLogger:
             translation=np.column_stack([hub, np.zeros(rows)])))
         rec.send_columns('world/wheel/foot', indexes=times,
                          columns=rr.Points2D.columns(positions=to_view(foot_x, foot_z)))
+
+    def _send_spokes(self, theta: np.ndarray, foot_x: np.ndarray, foot_z: np.ndarray,
+                     alpha: np.ndarray, ell: np.ndarray, n: int, times: list) -> None:
+        """Send the n spokes of samples that share one spoke count n."""
+        rec = self._rec
+        assert rec is not None
+        geo = wheel_geometry(theta, theta, foot_x, foot_z, alpha, ell, n)
+        rows = len(theta)
+        spokes = np.empty((rows, n, 2, 2))
+        spokes[:, :, 0, :] = to_view(geo['hub_x'], geo['hub_z'])[:, None, :]
+        spokes[:, :, 1, :] = to_view(geo['end_x'], geo['end_z'])
+        rec.send_columns('world/wheel/spokes', indexes=times, columns=rr.LineStrips2D.columns(
+            strips=strips_array(spokes.reshape(rows * n, 2, 2))).partition(np.full(rows, n)))
 
     def _resend_after(self, t_impact: float) -> None:
         """Re-send the wheel of already-sent samples later than a late impact."""
@@ -729,14 +767,17 @@ class RerunLogger:
         rec.log('stability/impact/theta_dot_plus', rr.Scalars(impact.theta_dot_plus))
         rec.log('stability/period/measured', rr.Scalars(impact.period))
         a = analysis
-        r_theory = _field(a, 'r_bar_theory', float(theory.r_bar(params.alpha)))
-        q_theory = _field(a, 'q_bar_theory', float(theory.q_bar(params.alpha)))
-        e_theory = _field(a, 'eigenvalue_theory', float(theory.eigenvalue(params.alpha)))
-        t_star = _field(a, 't_star', theory.step_period(params, model))
-        for path, value in (('stability/gain/r_bar/theory', r_theory),
-                            ('stability/gain/q_bar/theory', q_theory),
-                            ('stability/gain/eigenvalue/theory', e_theory),
-                            ('stability/period/theory', t_star)):
+        if a is None:
+            # No analysis (a caller without the pipeline): the closed forms of
+            # the stance that ended, None where the model has no gait.
+            th = Theory.of(params, model)
+            lines = (th.r_bar, th.q_bar, th.eigenvalue, th.t_star)
+        else:
+            lines = (a.r_bar_theory, a.q_bar_theory, a.eigenvalue_theory, a.t_star)
+        # None = no steady gait: no theory line rather than a misleading one.
+        for path, value in zip(('stability/gain/r_bar/theory', 'stability/gain/q_bar/theory',
+                                'stability/gain/eigenvalue/theory', 'stability/period/theory'),
+                               lines):
             _log_scalar(rec, path, value)
         if a is None:
             return
@@ -788,17 +829,18 @@ def plot_ranges(params: Optional[WheelParams], model: str = 'nonlinear',
         'phase_x': (min(params.theta_plus, -0.05) - 0.1, params.theta_minus + 0.1),
         'phase_y': (-1.15 * v_top / omega - 0.05, 0.05),
     }
-    m, ell, p_max = params.mass, params.leg_length, params.p_max
-    k0 = 0.5 * m * ell * ell * v0 * v0
-    k_top = 0.5 * m * ell * ell * v_top * v_top
-    totals = [k0 + p_max * (1.0 - 0.5 * params.theta_plus ** 2),
-              k0 + p_max * math.cos(params.theta_plus)]
+    p_max = params.p_max
+    k_top = float(theory.kinetic_energy(params, v_top))
+    # E(x) (eq. 3.03) and K + m g l cos(theta) at the start of the first
+    # stance and, if a gait exists, at the end of the steady stance.
+    states = [(params.theta_plus, v0)]
     v_eq = theory.theta_dot_minus_eq(params, model)
     if v_eq is not None:
-        k_eq = 0.5 * m * ell * ell * v_eq * v_eq
-        totals += [k_eq + p_max * (1.0 - 0.5 * params.theta_minus ** 2),
-                   k_eq + p_max * math.cos(params.theta_minus)]
-        v_plus = math.cos(params.alpha) * v_eq
+        states.append((params.theta_minus, v_eq))
+    totals = [float(f(params, theta, v)) for theta, v in states
+              for f in (theory.linearized_energy, theory.nonlinear_energy)]
+    v_plus = theory.theta_dot_plus_eq(params, model)
+    if v_plus is not None:
         e0 = math.log10(max(abs(v0 - v_plus), 1e-12))
         ranges['step_error'] = (e0 - 6.0, e0 + 1.0)
     span = max(max(totals) - min(totals), 0.02 * p_max)
@@ -870,11 +912,6 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
                          collapse_panels=True)
 
 
-def _field(obj: Any, name: str, default: Any) -> Any:
-    value = getattr(obj, name, None) if obj is not None else None
-    return default if value is None else value
-
-
 def _log_scalar(rec: rr.RecordingStream, path: str, value: Any) -> None:
     if value is not None and math.isfinite(float(value)):
         rec.log(path, rr.Scalars(float(value)))
@@ -885,18 +922,6 @@ def _int_or(value: Any, default: int) -> int:
         return int(float(value))
     except (TypeError, ValueError):
         return default
-
-
-def _params_from_status(status: Dict[str, Any]) -> Optional[WheelParams]:
-    """Build WheelParams from the status KeyValues (strings), or None if incomplete."""
-    try:
-        values = {key: float(status[key]) for key in ('alpha', 'phi')}
-        for key in ('mass', 'leg_length', 'gravity'):
-            if status.get(key) not in (None, ''):
-                values[key] = float(status[key])
-        return WheelParams(**values)
-    except (KeyError, TypeError, ValueError, ParameterError):
-        return None
 
 
 def _check_rrd_path(target: Optional[str]) -> str:

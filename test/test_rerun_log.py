@@ -254,6 +254,143 @@ def test_close_is_idempotent_and_array_input(tmp_path):
     np.testing.assert_allclose(theta, params.theta_plus + t, atol=1e-15)
 
 
+def _mlg_run(params, mdl='nonlinear', steps=4, theta_dot0=None):
+    """Return (simulation, ImpactRecords) of a run with the mass etc. of ``params``."""
+    result = model.simulate(params, mdl, steps, theta_dot0=theta_dot0)
+    recs = [ImpactRecord(i, params.mass, params.leg_length, params.gravity, mdl, RUN_ID)
+            for i in result.impacts]
+    return result, recs
+
+
+def test_energies_computed_from_the_stance_only_when_missing(tmp_path, monkeypatch):
+    # m, l, g != 1, 1, 9.81 so that they matter; energies not given are
+    # computed with the parameters of each sample's stance (eqs. 3.005, 3.01, 3.03).
+    from rimless_ros import analysis, rerun_log
+    params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7, gravity=9.81)
+    result, recs = _mlg_run(params)
+    samples = result.sample(RATE)
+    path = str(tmp_path / 'energy.rrd')
+    logger = RerunLogger('file', path, params=params, batch_size=4096)
+    for rec in recs:
+        logger.log_impact(rec, None)
+    logger.log_joint_states(samples['time'], samples['theta'], samples['theta'],
+                            samples['theta_dot'])
+    logger.close()
+    rrd = read_rrd(path)
+    expected = analysis.energies(params, samples['theta'], samples['theta_dot'])
+    for key, entity in (('kinetic', 'kinetic'), ('potential', 'potential'),
+                        ('potential_linearized', 'potential_linearized'),
+                        ('energy_linearized', 'linearized'), ('energy_nonlinear', 'nonlinear')):
+        _, value = rrd.scalars(f'/plots/energy/{entity}')
+        np.testing.assert_allclose(value, expected[key], rtol=1e-12)
+    np.testing.assert_allclose(expected['kinetic'],
+                               0.5 * 2.0 * 0.49 * samples['theta_dot'] ** 2, rtol=1e-15)
+    # Given energies (as the pipeline passes them) are logged as given and
+    # nothing is recomputed.
+    calls = []
+    monkeypatch.setattr(rerun_log, 'stance_energies',
+                        lambda *a: calls.append(a) or analysis.energies(*a))
+    path2 = str(tmp_path / 'given.rrd')
+    logger = RerunLogger('file', path2, params=params, batch_size=4096)
+    given = {key: np.full(samples['time'].shape, 7.0 + k) for k, key in enumerate(expected)}
+    logger.log_joint_states(samples['time'], samples['theta'], samples['theta'],
+                            samples['theta_dot'], given)
+    logger.close()
+    assert calls == []
+    _, value = read_rrd(path2).scalars('/plots/energy/linearized')
+    np.testing.assert_array_equal(value, given['energy_linearized'])
+
+
+def test_plot_ranges_from_the_closed_forms():
+    from rimless_ros.model import default_theta_dot0
+    from rimless_ros.rerun_log import plot_ranges
+    params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7)
+    ranges = plot_ranges(params, 'linear')
+    v0 = default_theta_dot0(params, 'linear')
+    v_eq = theory.theta_dot_minus_eq(params, 'linear')
+    totals = [2.0 * 0.49 * v * v / 2 + 2.0 * 9.81 * 0.7 * f(th)
+              for th, v in ((params.theta_plus, v0), (params.theta_minus, v_eq))
+              for f in (lambda x: 1.0 - x * x / 2, math.cos)]
+    lo, hi = ranges['energy_total']
+    assert lo < min(totals) and max(totals) < hi
+    assert hi - lo <= 1.3 * max(max(totals) - min(totals), 0.02 * params.p_max) + 1e-12
+    e0 = math.log10(abs(v0 - math.cos(ALPHA) * v_eq))
+    assert ranges['step_error'][1] == pytest.approx(e0 + 1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize('with_analysis', [True, False])
+def test_no_theory_gain_line_without_a_gait(tmp_path, with_analysis):
+    # phi < phi_min: no steady gait, so Q_bar, the eigenvalue and T* have no
+    # closed form (None); R_bar = cos(alpha) exists for any impact.
+    phi = 0.5 * theory.phi_min(ALPHA, 'nonlinear')
+    params = WheelParams(alpha=ALPHA, phi=phi)
+    assert not theory.walks(params, 'nonlinear')
+    _, recs = _mlg_run(params, steps=5, theta_dot0=3.0)
+    path = str(tmp_path / 'nogait.rrd')
+    logger = RerunLogger('file', path, params=params)
+    pipe = AnalysisPipeline()
+    for rec in recs:
+        logger.log_impact(rec, pipe.on_impact(rec) if with_analysis else None)
+    logger.close()
+    rrd = read_rrd(path)
+    for name in ('q_bar', 'eigenvalue'):
+        assert 'Scalars:scalars' not in rrd.entities.get(f'/stability/gain/{name}/theory', {})
+    assert 'Scalars:scalars' not in rrd.entities.get('/stability/period/theory', {})
+    _, r_bar = rrd.scalars('/stability/gain/r_bar/theory')
+    np.testing.assert_allclose(r_bar, math.cos(ALPHA), rtol=1e-15)
+    assert len(r_bar) == len(recs)
+
+
+def test_spoke_count_follows_alpha_within_one_batch(tmp_path):
+    # One batch spans an alpha change (pi/6 -> pi/4): each frame is drawn
+    # with the spoke count of its own stance (12, then 8).
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    sim = model.HybridSimulator(params, 'nonlinear')
+    stances = [sim.stance]
+    impacts = [sim.step()]
+    stances.append(sim.stance)
+    sim.request_params(params.replace(alpha=math.pi / 4))
+    impacts.append(sim.step())
+    stances.append(sim.stance)
+    impacts.append(sim.step())
+    path = str(tmp_path / 'spokes.rrd')
+    logger = RerunLogger('file', path, params=params, batch_size=4096)
+    for impact in impacts:
+        logger.log_impact(ImpactRecord(impact, 1.0, 1.0, 9.81, 'nonlinear', RUN_ID), None)
+    t = np.concatenate([np.linspace(s.t0, s.t_end, 9)[1:-1] for s in stances])
+    theta = np.concatenate([s.sample(np.linspace(s.t0, s.t_end, 9)[1:-1])[0] for s in stances])
+    logger.log_joint_states(t, theta, theta, np.ones_like(t))
+    logger.close()
+    times, strips = read_rrd(path).latest('/world/wheel/spokes', 'LineStrips2D:strips')
+    change = impacts[1].time
+    counts = np.array([len(v) for v in strips])
+    assert len(times) == len(t)
+    assert spoke_count(ALPHA) == 12 and spoke_count(math.pi / 4) == 8
+    np.testing.assert_array_equal(counts[times < change], 12)
+    np.testing.assert_array_equal(counts[times > change], 8)
+
+
+def test_no_phase_trail_before_the_parameters_are_known(tmp_path):
+    # omega = sqrt(g/l) is unknown before a status or impact: no guessed trail.
+    path = str(tmp_path / 'noparams.rrd')
+    logger = RerunLogger('file', path, batch_size=4)
+    t = np.linspace(0.0, 0.1, 10)
+    logger.log_joint_states(t, 0.1 + t, 0.1 + t, np.ones_like(t))
+    logger.close()
+    rrd = read_rrd(path)
+    assert 'Points2D:positions' not in rrd.entities.get('/phase/trajectory', {})
+    _, theta = rrd.scalars('/plots/angle/theta')
+    np.testing.assert_allclose(theta, 0.1 + t, atol=1e-15)
+    # With the parameters (l = 0.7) the trail is (theta, theta_dot / omega).
+    params = WheelParams(alpha=ALPHA, phi=PHI, leg_length=0.7)
+    path = str(tmp_path / 'params.rrd')
+    logger = RerunLogger('file', path, params=params, batch_size=4)
+    logger.log_joint_states(t, 0.1 + t, 0.1 + t, np.ones_like(t))
+    logger.close()
+    _, pts = read_rrd(path).latest('/phase/trajectory', 'Points2D:positions')
+    np.testing.assert_allclose(positions(pts)[:, 1], -1.0 / math.sqrt(9.81 / 0.7), rtol=1e-6)
+
+
 SCRIPT = textwrap.dedent("""
     import math, signal, sys
     from rimless_ros.params import WheelParams
