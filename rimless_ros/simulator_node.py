@@ -49,6 +49,25 @@ beyond it (the machine truly stalled, or ``burst_limit`` per tick is below the d
 the clock is re-anchored at the last published sample: sim time then falls behind wall
 time by the excess instead of publishing a huge burst."""
 IMPACT_DEPTH = 1000
+STAMP_RESOLUTION = 1e-9
+"""Resolution of a ROS stamp [s]: grid instants closer than half of it are the same stamp."""
+
+
+def first_index_after(t: float, rate: float, inclusive: bool = False) -> int:
+    """
+    Return the smallest grid index k with k / rate > t (>= t if ``inclusive``).
+
+    ``t`` [s], ``rate`` [Hz].  Instants within half a stamp resolution of
+    ``t`` count as equal to it, so a float round-off in t * rate can neither
+    repeat the stamp t nor skip the next grid instant.
+    """
+    eps = 0.5 * STAMP_RESOLUTION
+    k = max(0, math.floor(t * rate))
+    while k > 0 and ((k - 1) / rate >= t - eps if inclusive else (k - 1) / rate > t + eps):
+        k -= 1
+    while (k / rate < t - eps) if inclusive else (k / rate <= t + eps):
+        k += 1
+    return k
 
 
 def qos_profiles() -> Dict[str, Any]:
@@ -132,6 +151,9 @@ def _make_node_class() -> type:
             self._run_theta_dot0 = self._sim.stance.theta_dot0
             self._sim_time = 0.0
             self._next_k = 0  # next grid index k: sample at t = k / publish_rate
+            # The stance before the current one: after a publish_rate change the
+            # new grid can have instants in it that are not published yet.
+            self._prev_stance: Any = None
             self._anchor: Optional[Tuple[float, float]] = None  # (wall, sim) [s]
             self._stopped_reason = None
             self._publish_clock(0.0)
@@ -210,29 +232,29 @@ def _make_node_class() -> type:
                 target_k = self._next_k + burst - 1
                 t_target = target_k / rate
                 if (sim_anchor + (now - wall_anchor) * rtf - t_target) / rtf > MAX_BACKLOG:
-                    self._anchor = (now, t_target)  # give up catching up (documented)
+                    # Give up catching up (documented); never re-anchor backwards.
+                    self._anchor = (now, max(t_target, self._sim_time))
             self._advance(t_target, target_k, rate)
 
         def _advance(self, t_target: float, target_k: int, rate: float) -> None:
             """Publish grid samples k <= target_k and impacts up to sim time t_target."""
             was_advancing = True
+            # After a publish_rate change the next grid instants can lie before
+            # the current sim time: sim time (and /clock) never goes back.
+            t_target = max(t_target, self._sim_time)
+            if self._prev_stance is not None:
+                # New-grid instants of the stance that already ended (rate change).
+                self._publish_stance(self._prev_stance, target_k, rate)
             while True:
                 halt = self._halt_time()
                 if t_target >= halt:
                     t_target = halt
                     target_k = min(target_k, math.floor(halt * rate))
                 st = self._sim.stance
-                t_end = st.t_end
-                # Samples of this stance: grid times in [t0, t_end] (the impact
-                # instant itself belongs to the stance that ends).
-                last_k = target_k if not math.isfinite(t_end) else min(
-                    target_k, math.floor(t_end * rate))
-                if last_k >= self._next_k:
-                    ks = np.arange(self._next_k, last_k + 1)
-                    self._publish_samples(st, ks / rate)
-                    self._next_k = last_k + 1
-                if t_target < t_end or self._sim.done:
+                self._publish_stance(st, target_k, rate)
+                if t_target < st.t_end or self._sim.done:
                     break
+                self._prev_stance = st
                 impact = self._sim.step()
                 if impact is None:
                     break
@@ -254,6 +276,21 @@ def _make_node_class() -> type:
             if self._status_dirty or (was_advancing and not self._advancing()):
                 self._status_dirty = False
                 self._publish_status()
+
+        def _publish_stance(self, stance: Any, target_k: int, rate: float) -> None:
+            """
+            Publish the grid samples next_k..target_k that lie in ``stance``.
+
+            A stance owns the grid times in [t0, t_end]: the impact instant
+            itself belongs to the stance that ends.
+            """
+            t_end = stance.t_end
+            last_k = target_k if not math.isfinite(t_end) else min(
+                target_k, math.floor(t_end * rate))
+            if last_k >= self._next_k:
+                ks = np.arange(self._next_k, last_k + 1)
+                self._publish_samples(stance, ks / rate)
+                self._next_k = last_k + 1
 
         def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
             """Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message)."""
@@ -341,6 +378,38 @@ def _make_node_class() -> type:
                     result.reason = f'{result.reason}; valid: {rule}'
             return result
 
+        def _continue_grid(self, old_rate: float, new_rate: float) -> int:
+            """
+            Return the first index of the new grid k / new_rate [Hz] to publish.
+
+            The grid continues right after the last published stamp (from the
+            current sim time, inclusive, when nothing was published yet, e.g.
+            paused at t = 0): no instant of the new grid is skipped and no stamp
+            repeats.  Instants before the previous stance are not kept.
+            """
+            if self._next_k == 0:
+                return first_index_after(self._sim_time, new_rate, inclusive=True)
+            k = first_index_after((self._next_k - 1) / old_rate, new_rate)
+            oldest = self._prev_stance or self._sim.stance
+            return max(k, first_index_after(oldest.t0, new_rate, inclusive=True))
+
+        def _apply_max_steps(self, max_steps: int) -> None:
+            """
+            Stop now if the run has reached a lowered max_steps; resume if raised.
+
+            Raising max_steps on a stopped run continues it from the impact where
+            it stopped (re-anchored: no jump of sim time).
+            """
+            step = self._sim.step_index
+            if max_steps and step >= max_steps:
+                # Lowered to or below the current step: stop here, not after
+                # one more impact.
+                self._stopped_reason = f'stopped: max_steps = {max_steps} reached' + (
+                    f' (lowered at step {step})' if step > max_steps else '')
+            elif self._stopped_reason:
+                self._stopped_reason = None
+                self._anchor = None
+
         def _values_or_empty(self) -> Dict[str, Any]:
             return getattr(self, '_values', {})
 
@@ -360,14 +429,11 @@ def _make_node_class() -> type:
             if (old['publish_rate'] != candidate['publish_rate']
                     or old['real_time_factor'] != candidate['real_time_factor']):
                 if old['publish_rate'] != candidate['publish_rate']:
-                    # Continue on the new grid after the current sim time.
-                    self._next_k = math.floor(self._sim_time * candidate['publish_rate']) + 1
+                    self._next_k = self._continue_grid(old['publish_rate'],
+                                                       candidate['publish_rate'])
                 self._arm_timer()  # re-anchors at the current sim time
-            if candidate['max_steps'] != old['max_steps'] and self._stopped_reason:
-                max_steps = candidate['max_steps']
-                if not max_steps or self._sim.step_index < max_steps:
-                    self._stopped_reason = None
-                    self._anchor = None
+            if candidate['max_steps'] != old['max_steps']:
+                self._apply_max_steps(candidate['max_steps'])
             self._publish_status()
             return self._result_type(successful=True)
 

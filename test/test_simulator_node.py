@@ -77,6 +77,26 @@ def _sim(params=None, **kw):
     return start_node('rimless_simulator', p, **kw)
 
 
+def _assert_grid(stamps, pieces) -> None:
+    """
+    Assert that ``stamps`` [s] are exactly the concatenated grids of ``pieces``.
+
+    Each piece (rate [Hz], after [s], last [s]) is the grid k / rate from the
+    first instant after the previous piece's last stamp (``after`` inclusive
+    for the first piece) up to ``last``; stamps are compared at 1 ns.
+    """
+    want = []
+    for rate, after, last in pieces:
+        k = math.ceil(after * rate - 1e-6)
+        if want and k / rate <= want[-1] + 1e-9:
+            k += 1
+        while k / rate <= last + 1e-9:
+            want.append(k / rate)
+            k += 1
+    assert len(stamps) == len(want), (len(stamps), len(want))
+    assert stamps == pytest.approx(want, abs=1e-9)
+
+
 def _contiguous(impacts) -> bool:
     steps = [r.impact.step for r in impacts]
     return steps == list(range(steps[0], steps[0] + len(steps)))
@@ -86,8 +106,9 @@ def test_streams_agree_with_core_simulation():
     """Joint states, clock and impacts flow; impacts equal model.simulate to round-off."""
     steps = 40
     alpha, phi = 0.45, 0.08
-    with _sim({'alpha': alpha, 'phi': phi, 'max_steps': steps, 'start_paused': True}) as proc, \
-            TestNode() as t:
+    # burst_limit 1 at rtf 0: 1 k samples/s, which the Python listener takes without loss.
+    with _sim({'alpha': alpha, 'phi': phi, 'max_steps': steps, 'start_paused': True,
+               'burst_limit': 1}) as proc, TestNode() as t:
         lis = Listener(t)
         lis.wait_connected()
         t.spin_until(lambda: lis.status, TIMEOUT, 'latched /rimless/status')
@@ -114,6 +135,8 @@ def test_streams_agree_with_core_simulation():
         assert rec.impact.direction == want.direction
     # Joint states: stamped with sim time on the 100 Hz grid, values of the exact stance.
     assert lis.joint_states, 'no /joint_states received'
+    # The complete grid k / 100, k = 0..floor(100 t_last): no gap, no duplicate.
+    _assert_grid([js[0] for js in lis.joint_states], [(100.0, 0.0, t_last)])
     for stamp, theta, wheel, theta_dot in lis.joint_states[::7]:
         k = round(stamp * 100.0)
         assert stamp == pytest.approx(k / 100.0, abs=1e-9)
@@ -306,3 +329,76 @@ def test_analyzer_follows_atomic_change():
     assert got['r_bar'][-1] == pytest.approx(math.cos(new_alpha), rel=1e-9)
     assert got['q_bar'][-1] == pytest.approx(math.cos(new_alpha), rel=1e-2)
     assert got['eigenvalue'][-1] == pytest.approx(math.cos(new_alpha) ** 2, rel=1e-2)
+
+
+def test_publish_rate_change_keeps_a_complete_grid():
+    """
+    A publish_rate change continues the grid after the last stamp: no gap, no duplicate.
+
+    Changed at t = 0 while start_paused (the t = 0 sample is not skipped), then
+    again while paused mid-run (the new grid starts right after the last
+    published stamp, also for instants before the current sim time).
+    """
+    from std_srvs.srv import SetBool
+    steps, rate1, rate2 = 8, 30.0, 70.0
+    # Twice real time: the pause lands mid-run, a few stances before max_steps.
+    with _sim({'start_paused': True, 'max_steps': steps, 'real_time_factor': 2.0}) as proc, \
+            TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        t.spin_until(lambda: lis.status, TIMEOUT, 'latched /rimless/status')
+        [result] = set_parameters(t, 'simulator', {'publish_rate': rate1})
+        assert result.successful, result.reason
+        lis.resume()
+        lis.wait_impacts(2)
+        pause = t.node.create_client(SetBool, '/simulator/pause')
+        assert t.call(pause, SetBool.Request(data=True)).success
+        t.spin_until(lambda: lis.status[-1]['paused'] == 'True', TIMEOUT, 'paused status')
+        t_pause = float(lis.status[-1]['time'])
+        assert int(lis.status[-1]['step']) < steps - 1, lis.status[-1]
+        [result] = set_parameters(t, 'simulator', {'publish_rate': rate2})
+        assert result.successful, result.reason
+        assert t.call(pause, SetBool.Request(data=False)).success
+        lis.wait_impacts(steps)
+        t.spin_until(lambda: lis.status[-1]['reason'].startswith('stopped'), TIMEOUT,
+                     'status after max_steps')
+        t_last = lis.impacts[-1].impact.time
+        t.spin_until(lambda: lis.joint_states and lis.joint_states[-1][0]
+                     >= math.floor(t_last * rate2 + 1e-6) / rate2 - 1e-9,
+                     TIMEOUT, 'the last sample before the final impact')
+        assert proc.poll() is None, proc.output()
+    stamps = [js[0] for js in lis.joint_states]
+    t_switch = math.floor(t_pause * rate1 + 1e-6) / rate1  # last stamp on the first grid
+    _assert_grid(stamps, [(rate1, 0.0, t_switch), (rate2, t_switch, t_last)])
+
+
+def test_lowering_max_steps_stops_at_the_current_step():
+    """max_steps lowered below the current step stops there; raising it continues exactly."""
+    from std_srvs.srv import SetBool
+    with _sim({'burst_limit': 2}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        lis.wait_impacts(3)
+        pause = t.node.create_client(SetBool, '/simulator/pause')
+        assert t.call(pause, SetBool.Request(data=True)).success
+        t.spin_until(lambda: lis.status[-1]['paused'] == 'True', TIMEOUT, 'paused status')
+        step = int(lis.status[-1]['step'])
+        assert step >= 3
+        [result] = set_parameters(t, 'simulator', {'max_steps': 1})
+        assert result.successful, result.reason
+        n = len(lis.status)
+        assert t.call(pause, SetBool.Request(data=False)).success
+        t.spin_until(lambda: any(s['paused'] == 'False' for s in lis.status[n:]), TIMEOUT,
+                     'status after resuming')
+        resumed = next(s for s in lis.status[n:] if s['paused'] == 'False')
+        # Stopped at once, at the step it had reached: not one impact later.
+        assert resumed['reason'].startswith('stopped'), resumed
+        assert int(resumed['step']) == step, resumed
+        [result] = set_parameters(t, 'simulator', {'max_steps': step + 2})
+        assert result.successful, result.reason
+        t.spin_until(lambda: lis.status[-1]['reason'].startswith('stopped')
+                     and int(lis.status[-1]['step']) == step + 2, TIMEOUT,
+                     f'stopped at step {step + 2}')
+        lis.wait_impacts(step + 2)
+        assert proc.poll() is None, proc.output()
+    assert [r.impact.step for r in lis.impacts] == list(range(1, step + 3))
