@@ -231,10 +231,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from rimless_ros import theory
-    WheelParams(alpha=args.alpha_min, phi=0.0, leg_length=args.leg_length,
-                gravity=args.gravity)
-    WheelParams(alpha=args.alpha_max, phi=0.0, leg_length=args.leg_length,
-                gravity=args.gravity)
+    for alpha in (args.alpha_min, args.alpha_max):
+        WheelParams(alpha=alpha, phi=0.0, mass=args.mass, leg_length=args.leg_length,
+                    gravity=args.gravity)
     if not args.alpha_min < args.alpha_max:
         raise UsageError(f'--alpha-min ({args.alpha_min}) must be < --alpha-max '
                          f'({args.alpha_max})')

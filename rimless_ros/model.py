@@ -138,6 +138,9 @@ class Stance:
         """Return (theta, theta_dot) at absolute times [s], clipped to the stance."""
         t = np.clip(np.asarray(times, dtype=float) - self.t0, 0.0,
                     self.duration if math.isfinite(self.duration) else np.inf)
+        if self.end == 'rest' and self.theta_dot0 == 0.0:
+            # At rest in double support or balanced upright: the state stays.
+            return np.full(t.shape, self.theta0), np.zeros(t.shape)
         return flow.sample(self.model, self.params.omega, self.theta0, self.theta_dot0, t)
 
     def leg_force(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
@@ -264,31 +267,44 @@ def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
             and flow.margin(model, omega, hi, theta_dot) < 0.0)
 
 
+MAX_BOUNCES = 200_000
+"""Rocking bounces summed exactly by :func:`rocking_rest_time`; beyond, the small-speed tail."""
+
+
 def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: float) -> float:
     """
-    Time [s] for a trapped wheel to come to rest from a post-impact state.
+    Return the time [s] a trapped wheel needs to come to rest from a post-impact state.
 
-    Sums the remaining Zeno bounces: each excursion from posture ``theta`` with
-    speed v toward upright and back takes path_time, and each impact scales
-    v by cos(alpha) and swaps the posture to the other foot.
+    Sums the remaining Zeno bounces: the k-th excursion leaves its
+    double-support posture (``theta``, then the other foot, alternating) with
+    rate v_k = |speed| cos(alpha)^k and comes back
+    (:func:`stance.excursion_times`, exact, vectorized).  Bounces are summed
+    down to v = :data:`REST_SPEED_FRACTION` * omega, at most
+    :data:`MAX_BOUNCES` of them (only a wheel with alpha below ~0.01 rad needs
+    more); the rest is the small-speed tail sum_k 2 v_k / (omega^2 |sin
+    theta_k|) (relative error O(v^2 / barrier speed^2); |theta_k| for the
+    linear model) in closed form, with 1 - cos^2(alpha) = sin^2(alpha).
     """
     omega = params.omega
-    ratio = math.cos(params.alpha)
-    other = {params.theta_plus: params.theta_minus, params.theta_minus: params.theta_plus}
-    total = 0.0
-    v = abs(speed)
-    posture = theta
+    alpha = params.alpha
+    lo, hi = params.theta_plus, params.theta_minus
+    first, second = (lo, hi) if theta == lo else (hi, lo)
+    sin2 = math.sin(alpha) ** 2
+    log_ratio = 0.5 * math.log1p(-sin2)  # ln cos(alpha), accurate for tiny alpha
+    v0 = abs(speed)
     floor = REST_SPEED_FRACTION * omega
-    while v > floor:
-        direction = 1.0 if posture < 0.0 else -1.0
-        total += flow.path_time(model, omega, posture, direction * v, posture, -direction * v)
-        v *= ratio
-        posture = other.get(posture, posture)
-    # Small-speed tail: excursion time 2 v / (omega^2 |sin theta|), alternating feet.
-    s_here = abs(math.sin(posture)) if model == flow.NONLINEAR else abs(posture)
-    s_other = abs(math.sin(other.get(posture, posture))) if model == flow.NONLINEAR else abs(
-        other.get(posture, posture))
-    tail = 2.0 * v / (omega * omega) * (1.0 / s_here + ratio / s_other) / (1.0 - ratio * ratio)
+    needed = math.log(v0 / floor) / -log_ratio if v0 > floor else 0.0
+    n = int(min(math.ceil(needed), MAX_BOUNCES))
+    speeds = v0 * np.exp(np.arange(n) * log_ratio)
+    total = float(np.sum(flow.excursion_times(model, omega, first, speeds[0::2]))
+                  + np.sum(flow.excursion_times(model, omega, second, speeds[1::2])))
+    v_n = v0 * math.exp(n * log_ratio)
+    here, there = (first, second) if n % 2 == 0 else (second, first)
+
+    def lever(th: float) -> float:
+        return abs(math.sin(th)) if model == flow.NONLINEAR else abs(th)
+    ratio = math.exp(log_ratio)
+    tail = 2.0 * v_n / (omega * omega) * (1.0 / lever(here) + ratio / lever(there)) / sin2
     return total + tail
 
 
@@ -457,7 +473,7 @@ class HybridSimulator:
         non-negative leg force throughout.  Between impacts the kinetic
         energy obeys K^-_{i+1} = epsilon K^-_i + Delta E exactly (eq. 2.01,
         both models), so theta_dot^-_i is known in closed form:
-        v_i^2 = s_eq + epsilon^{i-1} (v_1^2 - s_eq), s_eq = rise / (1 -
+        v_i^2 = epsilon^{i-1} v_1^2 + rise (1 - epsilon^{i-1}) / (1 -
         epsilon), with rise = theta_dot^-^2 - theta_dot^+^2 of one stance
         (eq. 3.05 energy conservation).  Periods follow from
         :func:`stance.forward_periods`.  The simulator ends in exactly the
@@ -476,15 +492,19 @@ class HybridSimulator:
         omega = p.omega
         n = int(max_impacts)
         cos_a = math.cos(p.alpha)
-        eps = cos_a * cos_a
+        # 1 - epsilon = sin^2(alpha) and epsilon^k = exp(k log1p(-sin^2(alpha))):
+        # no cancellation for nearly round wheels (alpha -> 0, cos(alpha) -> 1).
+        sin2 = math.sin(p.alpha) ** 2
         rise = flow.speed_squared_at(self.model, omega, p.theta_plus, 0.0, p.theta_minus)
         v1_sq = st.theta_dot_end * st.theta_dot_end
-        s_eq = rise / (1.0 - eps)
-        k = np.arange(n, dtype=float)
-        # On uphill slopes (Delta E < 0) the rates die out: a negative square
-        # is NaN, which fails the regularity tests below and ends the batch.
+        k_log_eps = np.arange(n, dtype=float) * math.log1p(-sin2)
+        # v_k^2 = eps^k v_1^2 + rise (1 - eps^k) / (1 - eps): two positive terms
+        # (downhill), 1 - eps^k = -expm1(k log eps), so no cancellation even
+        # when s_eq = rise / sin^2(alpha) is huge.  On uphill slopes (rise < 0)
+        # the rates die out: a negative square is NaN, which fails the
+        # regularity tests below and ends the batch.
         with np.errstate(invalid='ignore'):
-            v_minus = np.sqrt(s_eq + eps ** k * (v1_sq - s_eq))
+            v_minus = np.sqrt(np.exp(k_log_eps) * v1_sq - rise * np.expm1(k_log_eps) / sin2)
         v_minus[0] = st.theta_dot_end
         v_plus_after = cos_a * v_minus
         v_plus_before = np.concatenate(([st.theta_dot0], v_plus_after[:-1]))

@@ -50,7 +50,9 @@ def margin(model: str, omega: float, theta: float, theta_dot: float) -> float:
     """
     if model == NONLINEAR:
         return theta_dot * theta_dot / (4.0 * omega * omega) - math.sin(theta / 2.0) ** 2
-    return theta_dot * theta_dot - omega * omega * theta * theta
+    # (v + omega theta)(v - omega theta): the product of the eigen-coordinates,
+    # so its sign (zero on the separatrix) agrees with the time formula.
+    return (theta_dot + omega * theta) * (theta_dot - omega * theta)
 
 
 def speed_squared_at(model: str, omega: float, theta0: float, theta_dot0: float,
@@ -154,14 +156,14 @@ def _linear_path_time(omega: float, theta0: float, v0: float,
     if v0 > 0.0 or (v0 == 0.0 and theta0 > 0.0):
         a0 = omega * theta0 + v0
         diff = omega * (theta - theta0) + _velocity_difference(omega, theta0, v0, theta, v)
-        ratio = diff / a0
         sign = 1.0
     else:
         a0 = omega * theta0 - v0
         diff = omega * (theta - theta0) - _velocity_difference(omega, theta0, v0, theta, v)
-        ratio = diff / a0
         sign = -1.0
-    if not ratio > -1.0:
+    ratio = diff / a0 if a0 != 0.0 else math.inf
+    if a0 == 0.0 or not ratio > -1.0:
+        # a0 = 0: on the separatrix toward upright, reached only as t -> inf.
         return math.inf
     t = sign * math.log1p(ratio) / omega
     return t if t >= 0.0 else math.inf
@@ -239,6 +241,29 @@ def forward_periods(model: str, omega: float, theta_plus: float, theta_minus: fl
     t_neg = (_h_integral(abs(u1), hn, v_minus * v_minus / w2)
              - _h_integral(abs(u0), hn, v_plus * v_plus / w2)) / omega
     return np.where(pos, t_pos, t_neg)
+
+
+def excursion_times(model: str, omega: float, theta_b: float,
+                    speeds: np.ndarray) -> np.ndarray:
+    """
+    Return the durations [s] of excursions from a double-support posture and back.
+
+    The wheel leaves ``theta_b`` [rad] with rate magnitude ``speeds`` [rad/s]
+    toward upright, turns before reaching it (trapped: margin < 0) and comes
+    back to ``theta_b``.  Vectorized, exact:
+
+    * linear: 2 atanh(v / (omega |theta_b|)) / omega (from e^{A t});
+    * nonlinear: 2 H(|theta_b|/2) / omega with the turning-point integral
+      H(U) = sqrt(q) R_F(-h cos^2 U, -h (1 + h), (1 + h) sin^2 U),
+      q = v^2 / (4 omega^2), h = q - sin^2 U (see :func:`_h_integral`).
+    """
+    v = np.abs(np.asarray(speeds, dtype=float))
+    if model == LINEAR:
+        return 2.0 * np.arctanh(v / (omega * abs(theta_b))) / omega
+    big_u = abs(theta_b) / 2.0
+    q = v * v / (4.0 * omega * omega)
+    h = q - math.sin(big_u) ** 2
+    return 2.0 * _h_integral(big_u, h, q) / omega
 
 
 # ---------------------------------------------------------------------------

@@ -107,13 +107,13 @@ def phi_min_raw(alpha: ArrayLike, model: str) -> ArrayLike:
     if model == LINEAR:
         return alpha / 2.0 * np.tan(alpha / 2.0) ** 2
     s = np.sin(alpha / 2.0)
-    c = np.cos(alpha / 2.0)
     a = s * (2.0 / np.tan(alpha) ** 2 + 1.0)
-    radius = np.hypot(a, c)
-    # sin(phi + beta) = 1 / R with beta = atan2(c, a); write the difference
-    # of angles as one atan2 to avoid cancellation for small alpha.
-    beta = np.arctan2(c, a)
-    return np.arcsin(1.0 / radius) - beta
+    # With t = tan(phi/2) the equation is (1 + c) t^2 - 2 a t + (1 - c) = 0,
+    # c = cos(alpha/2); its small root, written without cancellation
+    # (1 - c = 2 sin^2(alpha/4), a^2 - s^2 = (a - s)(a + s), a - s = 2 s cot^2(alpha)):
+    t = 2.0 * np.sin(alpha / 4.0) ** 2 / (
+        a + np.sqrt(2.0 * s / np.tan(alpha) ** 2 * (a + s)))
+    return 2.0 * np.arctan(t)
 
 
 def phi_max_raw(alpha: ArrayLike) -> ArrayLike:
@@ -148,11 +148,25 @@ def f_alpha_phi(alpha: ArrayLike, phi: ArrayLike) -> ArrayLike:
 
 
 def step_period_linear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) -> ArrayLike:
-    """Linear steady step period T* = atanh(F)/omega [s], NaN where no gait (phi <= phi_min)."""
-    f = f_alpha_phi(alpha, phi)
-    ok = np.asarray(phi) > phi_min_raw(alpha, LINEAR)
+    """
+    Return the linear steady step period T* = atanh(F)/omega [s], NaN where no gait.
+
+    Evaluated without the cancellation of atanh near F = 1 (phi -> phi_min):
+    with x = sqrt(2 alpha) sin(alpha/2) and y = 2 sqrt(phi) cos(alpha/2),
+    F = 2 x y / (x^2 + y^2) (eq. 6.02), so atanh(F) = ln((y + x) / (y - x)),
+    and y - x = 4 cos^2(alpha/2) (phi - phi_min) / (x + y) since
+    x^2 = 4 cos^2(alpha/2) phi_min.  NaN for phi <= phi_min (no gait; there
+    atanh(F) would give a finite but spurious value, sec. VI).
+    """
+    alpha = np.asarray(alpha, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    ok = phi > phi_min_raw(alpha, LINEAR)
+    c2 = np.cos(alpha / 2.0) ** 2
     with np.errstate(invalid='ignore', divide='ignore'):
-        return np.where(ok, np.arctanh(np.where(ok, f, 0.0)) / omega, np.nan)
+        x = np.sqrt(2.0 * alpha) * np.sin(alpha / 2.0)
+        y = 2.0 * np.sqrt(np.where(ok, phi, 1.0)) * np.cos(alpha / 2.0)
+        gap = 4.0 * c2 * (np.where(ok, phi, 1.0) - phi_min_raw(alpha, LINEAR))
+        return np.where(ok, np.log((x + y) ** 2 / gap) / omega, np.nan)
 
 
 def step_period_nonlinear_raw(alpha: ArrayLike, phi: ArrayLike, omega: float) -> ArrayLike:
@@ -219,7 +233,8 @@ def k_eq(params: WheelParams, model: str) -> Optional[float]:
     """Steady pre-impact kinetic energy K^-_eq = Delta E/(1 - epsilon) [J], eq. (2.03)."""
     if not walks(params, model):
         return None
-    return delta_e(params, model) / (1.0 - float(epsilon(params.alpha)))
+    # 1 - epsilon = sin^2(alpha), without cancellation for small alpha.
+    return delta_e(params, model) / math.sin(params.alpha) ** 2
 
 
 def theta_dot_minus_eq(params: WheelParams, model: str) -> Optional[float]:

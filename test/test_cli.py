@@ -64,11 +64,11 @@ def test_simulate_json(m):
     alpha, phi = math.pi / 5, 0.1
     out = json.loads(rimless('simulate', '--alpha', alpha, '--phi', phi, '--steps', 40,
                              '--model', m, '--json').stdout)
-    assert set(out) >= {'params', 'status', 'impacts'}
+    assert set(out) == {'params', 'status', 'reason', 'rest_time', 'flight', 'impacts'}
     assert out['status'] == 'walking'
     assert len(out['impacts']) == 40
     first = out['impacts'][0]
-    assert set(first) >= {'step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+    assert set(first) == {'step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
                           'theta_dot_plus', 'period', 'direction'}
     p = WheelParams(alpha, phi)
     assert out['params']['theta_dot0'] == pytest.approx(model.default_theta_dot0(p, m))
@@ -130,6 +130,7 @@ def test_sweep_csv_and_npz(tmp_path):
     (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--theta-dot0', '-1'],
      'theta_dot0 must be a finite number in [0, inf)'),
     (['sweep', '--out', 'maps.txt'], '--out must end in .csv or .npz'),
+    (['sweep', '--out', 'm.csv', '--mass', '-5'], 'mass must be in (0, inf) kg'),
     (['sweep', '--out', '/nonexistent-dir/m.csv', '--alpha-n', '3', '--phi-n', '3'],
      'cannot write'),
     (['sweep', '--out', 'm.csv', '--alpha-min', '1', '--alpha-max', '0.5'], 'must be <'),

@@ -139,6 +139,25 @@ def test_impact_time_and_state_against_40_digit_ode(m, alpha, phi, v0):
     assert mid_v[0] == pytest.approx(ref[1], rel=1e-12)
 
 
+@pytest.mark.parametrize('m', MODELS)
+def test_roll_back_and_lift_off_against_40_digit_ode(m):
+    """The turn-back branch and the lift-off time, to 1e-12, against the Taylor ODE."""
+    p = WheelParams(math.pi / 3, 0.05)
+    st = model.solve_stance(p, m, 0.0, p.theta_plus, 0.8)
+    assert st.end == model.BACKWARD
+    theta, v = _mp_reference(m, p.omega, p.theta_plus, 0.8, st.duration)
+    assert theta == pytest.approx(p.theta_plus, rel=1e-12)
+    assert v == pytest.approx(-0.8, rel=1e-12)
+    p = WheelParams(math.pi / 6, 0.1)
+    v0 = 0.97 * p.omega * math.sqrt(math.cos(p.theta_plus))
+    st = model.solve_stance(p, m, 0.0, p.theta_plus, v0)
+    assert st.end == model.FLIGHT
+    theta, v = _mp_reference(m, p.omega, p.theta_plus, v0, st.duration)
+    assert theta == pytest.approx(st.theta_end, rel=1e-12)
+    assert v == pytest.approx(st.theta_dot_end, rel=1e-12)
+    assert abs(stance.leg_force_per_mass(m, p.gravity, p.leg_length, theta, v)) < 1e-11
+
+
 # ---------------------------------------------------------------------------
 # the other outcomes: roll-back, rest, lift-off, no gait
 # ---------------------------------------------------------------------------
@@ -162,22 +181,77 @@ def test_roll_back_is_a_mirror_impact_then_rest(m):
 
 
 @pytest.mark.parametrize('m', MODELS)
-def test_rest_time_sums_the_zeno_rocking(m):
-    """rest_time equals the explicit sum of the bounces (each cos(alpha) slower)."""
+def test_rest_time_matches_the_small_amplitude_sum(m):
+    """
+    A slow trapped wheel: rest_time against the independent small-speed series.
+
+    Each bounce at posture theta with speed v takes 2 v / (omega^2 |sin theta|)
+    (|theta| for the linear model) to O(v^3); speeds fall by cos(alpha) per
+    impact, so the bounces sum to 2 v / omega^2 (1/s_1 + cos(alpha)/s_2) / sin^2(alpha).
+    """
     p = WheelParams(math.pi / 4, 0.05)
-    result = model.simulate(p, m, 10, theta_dot0=0.1)
+    v_pass = math.sqrt(-stance.margin(m, p.omega, p.theta_plus, 0.0)) * (
+        2 * p.omega if m == 'nonlinear' else 1.0)
+    v0 = 1e-5 * v_pass
+    result = model.simulate(p, m, 10, theta_dot0=v0)
     assert result.status == model.AT_REST
     last = result.impacts[-1]
-    total, v, posture = last.time, abs(last.theta_dot_plus), last.theta_plus
-    for _ in range(20000):
-        direction = 1.0 if posture < 0 else -1.0
-        total += stance.path_time(m, p.omega, posture, direction * v, posture,
-                                  -direction * v)
-        v *= math.cos(p.alpha)
-        posture = p.theta_minus if posture == p.theta_plus else p.theta_plus
-        if v < 1e-300:
-            break
-    assert result.rest_time == pytest.approx(total, rel=1e-9)
+    lever = (lambda th: abs(math.sin(th))) if m == 'nonlinear' else abs
+    first = 2 * v0 / (p.omega ** 2 * lever(p.theta_plus))  # the excursion before impact 1
+    assert last.time == pytest.approx(first, rel=1e-9)
+    v = abs(last.theta_dot_plus)
+    here, there = p.theta_minus, p.theta_plus  # after the backward impact: the rear foot
+    series = 2 * v / p.omega ** 2 * (1 / lever(here) + math.cos(p.alpha) / lever(there)) / (
+        math.sin(p.alpha) ** 2)
+    assert result.rest_time - last.time == pytest.approx(series, rel=1e-9)
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_excursion_times_against_an_independent_integrator(m):
+    """stance.excursion_times (exact) against DOP853 at rtol 1e-12 with a return event."""
+    from scipy.integrate import solve_ivp
+    omega = 3.1
+    theta_b = -0.4
+    w2 = omega * omega
+
+    def rhs(_t, y):
+        return [y[1], w2 * (math.sin(y[0]) if m == 'nonlinear' else y[0])]
+
+    def back(_t, y):
+        return y[0] - theta_b
+    back.terminal, back.direction = True, -1
+    for v in (0.05, 0.5, 1.1):
+        sol = solve_ivp(rhs, (0, 50), [theta_b, v], method='DOP853', rtol=1e-12, atol=1e-14,
+                        events=back)
+        t_ref = float(sol.t_events[0][0])
+        assert stance.excursion_times(m, omega, theta_b, np.array([v]))[0] == pytest.approx(
+            t_ref, rel=1e-9)
+
+
+@pytest.mark.parametrize('m', MODELS)
+@pytest.mark.parametrize('alpha', [1e-9, 1e-7, 1e-3])
+def test_tiny_alpha_rocking_ends_quickly_and_finite(m, alpha):
+    """Nearly round wheels: no O(1/alpha^2) loop, no division by zero (cos(alpha) -> 1)."""
+    result = model.simulate(WheelParams(alpha, 0.0), m, 3, theta_dot0=alpha)
+    assert result.status == model.AT_REST
+    assert result.impacts[-1].time < result.rest_time < math.inf
+
+
+def test_linear_separatrix_start_is_asymptotic_rest():
+    """v0 = -omega theta^+ exactly: the linear wheel creeps up to upright forever."""
+    p = WheelParams(0.1094116097074823, -0.051930544916963264)
+    v0 = -p.omega * p.theta_plus
+    result = model.simulate(p, 'linear', 3, theta_dot0=v0)
+    assert result.status == model.AT_REST and 'asymptotically' in result.reason
+    assert result.rest_time == math.inf
+
+
+@pytest.mark.parametrize('m', MODELS)
+def test_resting_wheel_stays_on_the_ground(m):
+    result = model.simulate(WheelParams(0.6, 0.1), m, 5, theta_dot0=0.0)
+    assert result.status == model.AT_REST and result.impacts == []
+    samples = result.sample(50.0)
+    assert np.all(samples['theta'] == 0.1 - 0.3) and np.all(samples['theta_dot'] == 0.0)
 
 
 @pytest.mark.parametrize('m', MODELS)
@@ -335,6 +409,7 @@ def test_invalid_model_and_steps():
     (math.pi / 4, 0.066, 2.5),                # just below phi_min: 8 steps, then trapped
     (math.pi / 8, 0.2, 1.2),                  # converges up into lift-off
     (0.4, 0.3, 0.5),                          # theta^+ > 0: no barrier at all
+    (1e-6, 1.0, 0.0),                         # nearly round: 1 - eps = sin^2(alpha) ~ 1e-12
 ])
 def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
     """simulate() batches regular steps (K recurrence, eq. 2.01): same as step()."""
@@ -349,9 +424,11 @@ def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
         stepped.append(impact)
     assert batched.status == sim.status
     assert len(batched) == len(stepped)
+    # Round-off only; 1e-12 because a 1e-6 rad stance's period is a difference
+    # of two nearly equal elliptic integrals (and next to the separatrix).
     for name in model.IMPACT_COLUMNS:
         np.testing.assert_allclose(batched.column(name),
-                                   [getattr(i, name) for i in stepped], rtol=1e-13, atol=0)
+                                   [getattr(i, name) for i in stepped], rtol=1e-12, atol=0)
     assert [i.direction for i in batched.impacts] == [i.direction for i in stepped]
     last_b, last_s = batched.stances[-1], sim.stance
     assert last_b.t0 == pytest.approx(last_s.t0, rel=1e-13)

@@ -4,13 +4,16 @@ import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 from rimless_ros import model, stance, theory
 from rimless_ros.params import phi_limit, WheelParams
+from scipy.integrate import quad
 
 
 @st.composite
 def wheels(draw):
-    alpha = draw(st.floats(0.05, math.pi / 2 - 0.05))
+    # Down to nearly round wheels (cos(alpha) -> 1 must not hang or divide by 0).
+    alpha = draw(st.one_of(st.floats(0.05, math.pi / 2 - 0.05), st.floats(1e-6, 0.05)))
     limit = phi_limit(alpha)
     phi = draw(st.floats(-0.95 * limit, 0.95 * limit))
     theta_dot0 = draw(st.floats(0.0, 6.0))
@@ -50,6 +53,21 @@ def test_invariants_hold(case):
         assert np.max(np.abs(e - e[0])) <= 1e-12 * scale
         assert np.all(st_.leg_force(theta, theta_dot) >= -1e-9 * p.mass * p.gravity)
         assert np.all(theta >= p.theta_plus - 1e-12) and np.all(theta <= p.theta_minus + 1e-12)
+    # Timing, independently of the closed forms: a regular forward stance lasts
+    # int dtheta / theta_dot(theta) from theta^+ to theta^- (theta_dot from energy).
+    for impact, st_ in zip(result.impacts[:3], result.stances):
+        if impact.direction != model.FORWARD or st_.theta0 != p.theta_plus:
+            continue
+        if stance.margin(m, p.omega, p.theta_plus, st_.theta_dot0) <= 0.05 * p.omega ** 2 * (
+                1e-2 if m == 'linear' else 1e-2 / (4 * p.omega ** 2)):
+            continue  # too close to the separatrix for plain quadrature
+
+        def rate(th, st_=st_):
+            return math.sqrt(stance.speed_squared_at(m, p.omega, st_.theta0, st_.theta_dot0,
+                                                     th))
+        t_quad, _ = quad(lambda th: 1.0 / rate(th), p.theta_plus, p.theta_minus,
+                         epsabs=0, epsrel=1e-12, limit=200)
+        assert impact.period == pytest.approx(t_quad, rel=1e-8)
     if result.status == model.FLIGHT:
         f = result.flight
         force = stance.leg_force_per_mass(m, p.gravity, p.leg_length, f['theta'],

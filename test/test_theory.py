@@ -216,3 +216,43 @@ def test_summary_keys_are_the_documented_ones():
     assert set(s['nonlinear']) == {
         'walks', 'epsilon', 'delta_e', 'k_eq', 'theta_dot_minus_eq', 'theta_dot_plus_eq',
         'r_bar', 'q_bar', 'eigenvalue', 'step_period', 'phi_min', 'phi_max'}
+
+
+@pytest.mark.parametrize('alpha,factor', [(math.pi / 3, 1 + 1e-6), (math.pi / 3, 1 + 1e-3),
+                                          (0.3, 1 + 1e-9), (1.2, 2.0)])
+def test_linear_period_near_phi_min_against_mpmath(alpha, factor):
+    """T* = atanh(F)/omega stays accurate as F -> 1 (phi -> phi_min), where T* diverges."""
+    import mpmath as mp
+    mp.mp.dps = 50
+    phi = theory.phi_min(alpha, 'linear') * factor
+    a, ph = mp.mpf(alpha), mp.mpf(phi)
+    f = 2 * mp.sin(a) * mp.sqrt(2 * a * ph) / (a * (1 - mp.cos(a)) + 2 * ph * (1 + mp.cos(a)))
+    ref = float(mp.atanh(f))
+    # The only loss left is the rounding of phi_min itself (1e-16 / (factor - 1)).
+    tol = 1e-13 + 4e-16 / (factor - 1)
+    assert float(theory.step_period_linear_raw(alpha, phi, 1.0)) == pytest.approx(ref, rel=tol)
+    assert theory.walks(WheelParams(alpha, phi, gravity=1.0), 'linear') == (
+        theory.walks_raw(alpha, phi, 1.0, 'linear'))
+
+
+@pytest.mark.parametrize('alpha', [1e-8, 1e-4, 0.1, 1.0, 1.5])
+def test_nonlinear_phi_min_against_mpmath_root(alpha):
+    import mpmath as mp
+    mp.mp.dps = 50
+    a = mp.mpf(alpha)
+    coef = mp.sin(a / 2) * (2 / mp.tan(a) ** 2 + 1)
+    phi = theory.phi_min(alpha, 'nonlinear')
+    ref = mp.findroot(lambda f: coef * mp.sin(f) + mp.cos(a / 2) * mp.cos(f) - 1, mp.mpf(phi))
+    assert phi == pytest.approx(float(ref), rel=1e-14)
+    # The nonlinear bound lies above the linear one (the CoM must rise higher).
+    assert phi > theory.phi_min(alpha, 'linear')
+
+
+def test_forming_interval_closes_at_the_critical_alpha():
+    """phi_min(alpha) = phi_max(alpha) at alpha_c ~ 1.1649 rad (README)."""
+    from scipy.optimize import brentq
+    alpha_c = brentq(lambda a: theory.phi_min(a, 'nonlinear') - theory.phi_max(a), 0.5, 1.5,
+                     xtol=1e-15)
+    assert alpha_c == pytest.approx(1.1649, abs=5e-5)
+    assert theory.forming_condition(alpha_c - 1e-6)['exists']
+    assert not theory.forming_condition(alpha_c + 1e-6)['exists']
