@@ -778,14 +778,22 @@ def run_replay(args: argparse.Namespace) -> int:
         raise UsageError(f'--rrd must end in .rrd, got {args.rrd!r}')
     if not rrd.parent.is_dir():
         raise UsageError(f'--rrd {args.rrd!r}: directory {str(rrd.parent)!r} does not exist')
-    # Check the bag before creating the recording, so a bad bag leaves no file behind.
-    with BagReader(args.bag) as probe:
-        _require_impacts(args.bag, probe.contents)
     try:
         rerun_log = importlib.import_module('rimless_ros.rerun_log')
     except ImportError as exc:
         raise BagError(f'Rerun logging is not available ({_reason(exc)})') from None
-    sink = rerun_log.RerunLogger(mode='file', target=str(rrd))
+    try:
+        rerun_log.check_rrd_path(str(rrd))  # a directory, an unwritable parent, ...
+    except ValueError as exc:
+        raise UsageError(f'--rrd: {exc}') from None
+    # Check the bag before creating the recording, so a bad bag leaves no file behind.
+    with BagReader(args.bag) as probe:
+        _require_impacts(args.bag, probe.contents)
+    try:
+        sink = rerun_log.RerunLogger(mode='file', target=str(rrd))
+    except (ValueError, OSError) as exc:
+        # The logger refuses the target (or Rerun cannot create it): one line, exit 2.
+        raise UsageError(f'--rrd: {exc}') from None
     ok = False
     try:
         result = replay_bag(args.bag, sink=sink,

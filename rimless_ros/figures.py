@@ -54,7 +54,8 @@ import rerun.blueprint as rrb
 from rimless_ros import model as hybrid
 from rimless_ros import theory
 from rimless_ros.params import ParameterError, WheelParams
-from rimless_ros.rerun_log import BLUE, DARK, GREY, ORANGE, RED, VIOLET
+from rimless_ros.rerun_log import (BLUE, check_rrd_path, DARK, GREY, ORANGE,
+                                   RecordingPathError, RED, save_recording, VIOLET)
 
 T_AXIS_SCALE = 0.35
 """Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""
@@ -574,7 +575,8 @@ def write_recording(path: str, params: WheelParams, steps: int, grid: int,
                     application_id: str = 'rimless_ros_figures') -> Dict[str, object]:
     """Write the figures ``which`` to the .rrd ``path`` with their blueprint; return data."""
     rec = rr.RecordingStream(application_id, make_default=False, make_thread_default=False)
-    rec.save(path, default_blueprint=figures_blueprint(params, which))
+    # RecordingPathError (a ValueError, one line) if the file cannot be created.
+    save_recording(rec, path, figures_blueprint(params, which))
     rec.set_log_time_enabled(False)
     Plot2D._legend_rows.clear()
     try:
@@ -680,6 +682,10 @@ def run(args: argparse.Namespace) -> int:
     parent = os.path.dirname(os.path.abspath(rrd))
     if not os.path.isdir(parent):
         raise UsageError(f'--rrd directory does not exist: {parent!r}')
+    try:
+        check_rrd_path(rrd)  # a directory, an unwritable parent or file
+    except RecordingPathError as exc:
+        raise UsageError(f'--rrd: {exc}') from None
     size = str(args.window_size)
     parts = size.split('x')
     if len(parts) != 2 or not all(p.isdigit() and 100 <= int(p) <= 8000 for p in parts):
@@ -691,7 +697,10 @@ def run(args: argparse.Namespace) -> int:
             check_unshare()
         except ScreenshotError as exc:
             raise UsageError(str(exc)) from None
-    write_recording(rrd, params, args.steps, args.grid)
+    try:
+        write_recording(rrd, params, args.steps, args.grid)
+    except (RecordingPathError, OSError) as exc:
+        raise UsageError(f'--rrd: {exc}') from None
     print(f'wrote {rrd}: {", ".join(FIGURES)} (alpha = {params.alpha:.6g} rad, '
           f'phi = {params.phi:.6g} rad)')
     if args.png is None:
@@ -700,8 +709,11 @@ def run(args: argparse.Namespace) -> int:
         jobs = [(name, (name,)) for name in FIGURES] + [('all', FIGURES)]
         for name, which in jobs:
             part = os.path.join(tmp, f'{name}.rrd')
-            write_recording(part, params, args.steps, args.grid, which,
-                            application_id=f'rimless_ros_figures_{name}')
+            try:
+                write_recording(part, params, args.steps, args.grid, which,
+                                application_id=f'rimless_ros_figures_{name}')
+            except (RecordingPathError, OSError) as exc:
+                raise UsageError(f'screenshot recording: {exc}') from None
             png = os.path.join(args.png, f'{name}.png')
             try:
                 screenshot(part, png, size)

@@ -221,7 +221,7 @@ class RerunLogger:
         if mode == 'off':
             return
         if mode == 'file':
-            target = _check_rrd_path(target)
+            target = check_rrd_path(target)
         else:
             target = _check_grpc_url(target)
         self.target = target
@@ -229,7 +229,7 @@ class RerunLogger:
                                  make_default=False, make_thread_default=False)
         blueprint = default_blueprint(params, model)
         if mode == 'file':
-            rec.save(target, default_blueprint=blueprint)
+            save_recording(rec, target, blueprint)
         else:
             rec.connect_grpc(target, default_blueprint=blueprint)
         rec.set_log_time_enabled(False)
@@ -924,18 +924,48 @@ def _int_or(value: Any, default: int) -> int:
         return default
 
 
-def _check_rrd_path(target: Optional[str]) -> str:
-    if not isinstance(target, (str, os.PathLike)) or not str(target):
-        raise ValueError(f'rerun mode file needs a target .rrd path, got {target!r}')
+class RecordingPathError(ValueError):
+    """An .rrd target that cannot be written (one-line message naming the path)."""
+
+
+def check_rrd_path(target: Any) -> str:
+    """
+    Return ``target`` as a writable .rrd path; raise :class:`RecordingPathError` if not.
+
+    Refused: no path, a name not ending in .rrd, an existing directory, a
+    missing or non-writable parent directory, an existing non-writable file.
+    """
+    if not isinstance(target, (str, os.PathLike)) or not os.fspath(target):
+        raise RecordingPathError(f'rerun mode file needs a target .rrd path, got {target!r}')
     path = os.fspath(target)
-    if not path.endswith('.rrd'):
-        raise ValueError(f'rerun target must end in .rrd, got {path!r}')
+    if not str(path).endswith('.rrd'):
+        raise RecordingPathError(f'rerun target must end in .rrd, got {path!r}')
+    if os.path.isdir(path):
+        raise RecordingPathError(f'rerun target {path!r} is a directory, not a .rrd file')
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
-        raise ValueError(f'rerun target directory does not exist: {parent!r}')
-    if not os.access(parent, os.W_OK):
-        raise ValueError(f'rerun target directory is not writable: {parent!r}')
+        raise RecordingPathError(f'rerun target directory does not exist: {parent!r}')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RecordingPathError(f'rerun target directory is not writable: {parent!r}')
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise RecordingPathError(f'rerun target {path!r} exists and is not writable')
     return path
+
+
+def save_recording(rec: rr.RecordingStream, path: str, blueprint: Any = None) -> None:
+    """
+    Stream ``rec`` to the .rrd file ``path`` (:func:`check_rrd_path` first).
+
+    Rerun reports a file it cannot create as a RuntimeError (e.g. 'Failed to
+    create file: ...'); it is raised as a one-line :class:`RecordingPathError`.
+    """
+    path = check_rrd_path(path)
+    try:
+        rec.save(path, default_blueprint=blueprint)
+    except (RuntimeError, OSError) as exc:
+        text = str(exc).strip().splitlines()
+        raise RecordingPathError(f'cannot write rerun target {path!r}: '
+                                 f'{text[0] if text else type(exc).__name__}') from None
 
 
 def _check_grpc_url(target: Optional[str]) -> str:

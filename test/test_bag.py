@@ -446,6 +446,33 @@ def test_replay_rrd_suffix_checked(tmp_path: Path, synthetic: Dict[str, Any]) ->
                             str(tmp_path / 'out.txt')), '--rrd')
 
 
+def test_replay_rrd_directory_or_unwritable_refused(tmp_path: Path,
+                                                    synthetic: Dict[str, Any]) -> None:
+    """--rrd naming an existing directory: exit 2, one line, no traceback."""
+    target = tmp_path / 'out.rrd'
+    target.mkdir()
+    _assert_refused(run_cli('replay', str(synthetic['path']), '--rrd', str(target)),
+                    'is a directory')
+    assert target.is_dir() and not any(target.iterdir())
+
+
+def test_replay_rrd_save_failure_is_one_line(tmp_path: Path, synthetic: Dict[str, Any],
+                                             monkeypatch: Any, capsys: Any) -> None:
+    """Rerun failing to create the file (RuntimeError) becomes a usage error."""
+    import rerun as rr
+
+    from rimless_ros import cli
+
+    def fail(self: Any, path: str, **kw: Any) -> None:
+        raise RuntimeError('Failed to create file: Permission denied (os error 13)')
+    monkeypatch.setattr(rr.RecordingStream, 'save', fail)
+    status = cli.main(['replay', str(synthetic['path']), '--rrd', str(tmp_path / 'o.rrd'),
+                       '--quiet'])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and '\n' not in err and 'Traceback' not in err
+    assert 'Permission denied' in err and 'o.rrd' in err
+
+
 def test_record_refuses_existing_bag(tmp_path: Path) -> None:
     """Record never overwrites: one line, exit 2, before any ROS node starts."""
     proc = run_cli('record', '--out', str(tmp_path), '--duration', '1')

@@ -150,6 +150,30 @@ def test_bad_arguments_exit_2_with_one_line(argv, message, capsys, tmp_path, mon
     assert not (tmp_path / 'x.rrd').exists()
 
 
+def test_rrd_directory_refused_by_the_cli(tmp_path):
+    # An existing directory as --rrd: exit 2, one line, no traceback (subprocess,
+    # as the user sees it).
+    import subprocess
+    target = tmp_path / 'paper.rrd'
+    target.mkdir()
+    exe = os.path.join(os.path.dirname(sys.executable), 'rimless')
+    proc = subprocess.run([exe, 'figures', '--rrd', str(target), '--grid', '4'],
+                          capture_output=True, text=True, timeout=120)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and 'is a directory' in lines[0] and 'Traceback' not in proc.stderr
+    assert target.is_dir() and not any(target.iterdir())
+
+
+def test_rrd_save_failure_is_one_line(tmp_path, capsys, monkeypatch):
+    def fail(self, path, **kw):
+        raise RuntimeError('Failed to create file: Permission denied (os error 13)')
+    monkeypatch.setattr(figures.rr.RecordingStream, 'save', fail)
+    assert cli.main(['figures', '--rrd', str(tmp_path / 'x.rrd'), '--grid', '4']) == 2
+    err = capsys.readouterr().err.strip()
+    assert 'Permission denied' in err and '\n' not in err and 'Traceback' not in err
+
+
 def test_nice_ticks_and_colormap():
     ticks = figures.nice_ticks(0.0, 1.5, 5)
     np.testing.assert_allclose(ticks, [0.0, 0.5, 1.0, 1.5])

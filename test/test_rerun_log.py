@@ -231,6 +231,22 @@ def test_bad_mode_and_targets(tmp_path):
     assert not (tmp_path / 'x.rrd').exists()
 
 
+def test_unwritable_targets_are_one_line_value_errors(tmp_path, monkeypatch):
+    import rerun as rr
+    target = tmp_path / 'dir.rrd'
+    target.mkdir()
+    with pytest.raises(ValueError, match='is a directory'):
+        RerunLogger('file', str(target))
+
+    def fail(self, path, **kw):
+        raise RuntimeError('Failed to create file: Is a directory (os error 21)\nmore')
+    monkeypatch.setattr(rr.RecordingStream, 'save', fail)
+    with pytest.raises(ValueError) as info:
+        RerunLogger('file', str(tmp_path / 'x.rrd'))
+    assert 'Failed to create file' in str(info.value) and '\n' not in str(info.value)
+    assert 'x.rrd' in str(info.value)
+
+
 def test_off_mode_is_a_no_op(tmp_path):
     logger = RerunLogger('off')
     logger.log_joint_states(0.0, 0.1, 0.1, 1.0)
