@@ -561,7 +561,8 @@ class ReplayResult:
     ``analyses`` holds what ``AnalysisPipeline.on_impact`` returned for each
     impact (``ImpactAnalysis``, in order); ``segment_summaries`` is
     ``AnalysisPipeline.summaries()`` and ``final`` its last entry (the final
-    estimates).
+    estimates); ``step_gaps`` is the number of missing steps counted by the
+    pipeline's analyzer (``StepAnalyzer.total_gap``).
     """
 
     bag: str
@@ -673,7 +674,6 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
         runs: set = set()
         first_step: Optional[int] = None
         last_step: Optional[int] = None
-        gaps = 0
         bad = 0
         done = 0
         for item in reader.messages(wanted):
@@ -689,9 +689,6 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
                     record = wire.parse_impact(item.msg)
                     n_impacts += 1
                     step = record.impact.step
-                    if last_step is not None and step != last_step + 1 and (
-                            record.run_id in runs):
-                        gaps += 1
                     runs.add(record.run_id)
                     first_step = step if first_step is None else first_step
                     last_step = step
@@ -719,6 +716,9 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
             raise BagError(f'{what}bag {path!r} contains no decodable {REQUIRED_TOPIC} '
                            'messages; nothing to analyze')
         summaries = _plain(pipeline.summaries()) if hasattr(pipeline, 'summaries') else []
+        # Steps missing from the impact stream, as the analyzer counts them
+        # (StepAnalyzer.total_gap: the sum of the per-impact ``gap``).
+        gaps = int(getattr(getattr(pipeline, 'analyzer', None), 'total_gap', 0))
         return ReplayResult(
             bag=str(path), storage=contents.storage, truncated=contents.truncated,
             messages=counts, impacts=n_impacts, joint_states=n_joint, statuses=n_status,

@@ -239,6 +239,141 @@ def test_replay_equals_direct_analysis(synthetic: Dict[str, Any]) -> None:
     assert not result.truncated and not result.warnings
 
 
+def test_replay_step_gaps_are_the_analyzers_missing_steps(tmp_path: Path) -> None:
+    """Steps 10 and 20..22 missing: step_gaps = 4 missing steps (analyzer's total_gap)."""
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    drop = {10, 20, 21, 22}
+    messages = [m for m in sim_messages(params, steps=30, rate=200.0)
+                if m[2] != wire.TOPIC_IMPACT or int(wire.values_of(m[3])['step']) not in drop]
+    write_bag(tmp_path / 'gappy', messages)
+    pipeline, direct = feed_direct(messages)
+    result = rbag.replay_bag(str(tmp_path / 'gappy'))
+    assert result.impacts == 30 - len(drop)
+    assert result.step_gaps == len(drop) == pipeline.analyzer.total_gap
+    assert sum(a.gap for a in result.analyses) == len(drop)
+    assert rbag.replay_bag(str(tmp_path / 'gappy')).summary()['step_gaps'] == len(drop)
+
+
+def live_messages(params: WheelParams, new_params: WheelParams, change_step: int, steps: int,
+                  rate: float, delay: float,
+                  run_id: int = 99) -> Tuple[List[Tuple[float, int, str, Any]], List[Any]]:
+    """
+    Return (messages sorted by log time, stances) as a live graph may record them.
+
+    A joint state sampled at sim time t is logged at t + ``delay`` [s], so
+    the last samples of a stance arrive after the impact that ends it; the
+    parameters change to ``new_params`` at impact ``change_step``.  Sample
+    times never coincide with an impact.
+    """
+    ts = rbag.default_typestore()
+    T = ts.types
+    Time = T['builtin_interfaces/msg/Time']
+    Header = T['std_msgs/msg/Header']
+    JointState = T[rbag.MSG_JOINT_STATE]
+    Status = T[rbag.MSG_DIAGNOSTIC_STATUS]
+    KeyValue = T['diagnostic_msgs/msg/KeyValue']
+
+    def header(t: float) -> Any:
+        sec, nsec = wire.seconds_to_stamp_fields(t)
+        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='')
+
+    def joint_state(names: Any, pos: Any, vel: Any, t: float) -> Any:
+        return JointState(header=header(t), name=list(names),
+                          position=np.array(pos, dtype=float),
+                          velocity=np.array(vel, dtype=float), effort=np.array([], dtype=float))
+
+    sim = model.HybridSimulator(params, 'nonlinear')
+    values = {'status': 'walking', 'reason': 'walking', 'step': 0, 'time': 0.0,
+              'alpha': params.alpha, 'phi': params.phi, 'mass': params.mass,
+              'leg_length': params.leg_length, 'gravity': params.gravity,
+              'model': 'nonlinear', 'theta_dot0': sim.stance.theta_dot0, 'paused': False,
+              'run_id': run_id}
+    status = Status(level=0, name='rimless simulator', message='walking',
+                    hardware_id='rimless_ros',
+                    values=[KeyValue(key=k, value=wire.kv_text(values.get(k)))
+                            for k in wire.STATUS_KEYS])
+    out: List[Tuple[float, int, str, Any]] = [(0.0, 0, wire.TOPIC_STATUS, status)]
+    stances = []
+    for n in range(1, steps + 1):
+        stance = sim.stance
+        stances.append(stance)
+        k = np.arange(math.floor(stance.t0 * rate) + 1, math.ceil(stance.t_end * rate))
+        t = k / rate
+        t = t[(t > stance.t0) & (t < stance.t_end)]
+        theta, theta_dot = stance.sample(t)
+        for ti, th, v in zip(t.tolist(), theta.tolist(), theta_dot.tolist()):
+            msg = joint_state(wire.JOINT_NAMES, [th, th + stance.wheel_offset], [v, v], ti)
+            out.append((ti + delay, 1, wire.TOPIC_JOINT_STATES, msg))
+        if n == change_step:
+            sim.request_params(new_params)
+        impact = sim.step()
+        ended, begun = stance.params, sim.stance.params
+        record = wire.ImpactRecord(impact=impact, mass=ended.mass, leg_length=ended.leg_length,
+                                   gravity=ended.gravity, model='nonlinear', run_id=run_id,
+                                   mass_next=begun.mass, leg_length_next=begun.leg_length,
+                                   gravity_next=begun.gravity)
+        out.append((impact.time, 3, wire.TOPIC_IMPACT,
+                    joint_state(wire.IMPACT_FIELDS, wire.impact_values(record), [],
+                                impact.time)))
+    out.sort(key=lambda e: (e[0], e[1]))
+    return out, stances
+
+
+def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
+    """
+    Late joint states (logged after the impact that ends their stance) still get their stance.
+
+    m = 2, l = 0.7 then m = 3, l = 0.9 from impact 4 on, so m, l, g matter:
+    K = m l^2 theta_dot^2 / 2 (eq. 3.005) with the m, l of the sample's own
+    stance, and E = K + m g l cos(theta) constant within each (nonlinear) stance.
+    """
+    from rimless_ros.pipeline import AnalysisPipeline
+    params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7)
+    changed = params.replace(mass=3.0, leg_length=0.9)
+    rate = 500.0
+    messages, stances = live_messages(params, changed, change_step=4, steps=10, rate=rate,
+                                      delay=3.5 / rate)
+    write_bag(tmp_path / 'live', messages)
+    impact_times = [s.t_end for s in stances]
+    late = [m for m in messages if m[2] == wire.TOPIC_JOINT_STATES
+            and any(m[3].header.stamp.sec + 1e-9 * m[3].header.stamp.nanosec < ti <= m[0]
+                    for ti in impact_times)]
+    assert len(late) >= 2 * len(stances)  # several samples of every stance arrive late
+
+    class Recording(AnalysisPipeline):
+        def __init__(self) -> None:
+            super().__init__()
+            self.samples: List[Tuple[float, float, float, Dict[str, float]]] = []
+
+        def on_joint_state(self, t: Any, theta: Any, wheel: Any, theta_dot: Any) -> Any:
+            out = super().on_joint_state(t, theta, wheel, theta_dot)
+            self.samples.append((t, theta, theta_dot, out))
+            return out
+
+    recording = Recording()
+    result = rbag.replay_bag(str(tmp_path / 'live'), pipeline=recording)
+    pipeline, direct = feed_direct(messages)
+    assert result.impacts == len(direct) == 10 and result.step_gaps == 0
+    for got, want in zip(result.analyses, direct):
+        assert _same(got.as_dict(), want.as_dict()), (got, want)
+    assert _same(result.segment_summaries, pipeline.summaries())
+    assert len(recording.samples) == sum(m[2] == wire.TOPIC_JOINT_STATES for m in messages)
+    for k, stance in enumerate(stances):
+        p = stance.params
+        assert p == (params if k < 4 else changed)
+        mine = [s for s in recording.samples if stance.t0 < s[0] < stance.t_end]
+        assert mine
+        v = np.array([s[2] for s in mine])
+        theta = np.array([s[1] for s in mine])
+        kinetic = np.array([s[3]['kinetic'] for s in mine])
+        np.testing.assert_allclose(kinetic, 0.5 * p.mass * p.leg_length ** 2 * v ** 2,
+                                   rtol=1e-12)
+        total = np.array([s[3]['energy_nonlinear'] for s in mine])
+        np.testing.assert_allclose(total, kinetic + p.mass * p.gravity * p.leg_length
+                                   * np.cos(theta), rtol=1e-12)
+        assert np.ptp(total) <= 1e-9 * p.p_max
+
+
 def test_replay_estimates_match_closed_forms(synthetic: Dict[str, Any]) -> None:
     """R_bar = cos(alpha) (eq. 2.13) and the K^- secant = cos^2(alpha) (eqs. 2.02, 2.06)."""
     result = rbag.replay_bag(str(synthetic['path']))
