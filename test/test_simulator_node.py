@@ -106,9 +106,10 @@ def test_streams_agree_with_core_simulation():
     """Joint states, clock and impacts flow; impacts equal model.simulate to round-off."""
     steps = 40
     alpha, phi = 0.45, 0.08
-    # burst_limit 1 at rtf 0: 1 k samples/s, which the Python listener takes without loss.
+    # 5 x real time: 500 samples/s (and as many /clock messages), which the Python
+    # listener takes without loss even on a loaded machine (checked below).
     with _sim({'alpha': alpha, 'phi': phi, 'max_steps': steps, 'start_paused': True,
-               'burst_limit': 1}) as proc, TestNode() as t:
+               'real_time_factor': 5.0}) as proc, TestNode() as t:
         lis = Listener(t)
         lis.wait_connected()
         t.spin_until(lambda: lis.status, TIMEOUT, 'latched /rimless/status')
