@@ -3,12 +3,16 @@
 
 Starts ``rimless_simulator`` and ``rimless_analyzer`` as separate processes
 (as a launch file would), with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.  The
-simulator starts paused with ``max_steps`` = --steps; once the analyzer is
-subscribed the demo resumes it, follows ``/rimless/impact`` and
-``/rimless/analysis/summary`` (progress line), applies each ``--change
-STEP:ALPHA:PHI`` through the simulator's ``set_parameters_atomically``
-service when impact STEP arrives (it takes effect at the next impact), and
-finally asks the analyzer (``/analyzer/summary``) for its per-segment
+simulator starts paused with ``max_steps`` = the first --change STEP (else
+--steps); once the analyzer is subscribed the demo resumes it, follows
+``/rimless/impact`` and ``/rimless/analysis/summary`` (progress line).  The
+simulator holds at impact STEP, whenever the demo sees it; the demo then
+sends ALPHA, PHI and max_steps = the next STEP (else --steps) in one
+``set_parameters_atomically`` request, which resumes the run: the change
+takes effect at impact STEP + 1 (eq. 2.10 with the old alpha; its
+alpha_next/phi_next are new), so impact STEP + 2 is the first of the new
+segment (:mod:`rimless_ros.analysis` segment rules).  Finally it
+asks the analyzer (``/analyzer/summary``) for its per-segment
 results: the table shows the closed forms (theta_dot^-_eq, theta_dot^+_eq
 eq. 2.12, T*, R_bar eq. 2.14, Q_bar eq. 4.12, eigenvalue eq. 4.13) next to
 what the analyzer measured through the ROS pipeline.
@@ -98,10 +102,12 @@ def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
 def run(args: argparse.Namespace) -> int:
     """Run the demo; return the exit status (0 ok or interrupted, 1 failure)."""
     changes = _validate(args)
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    interrupt = _Interrupt()
+    previous_int = signal.signal(signal.SIGINT, interrupt)
+    previous_term = signal.signal(signal.SIGTERM, interrupt)
     children: List[Child] = []
     try:
-        children = _start_children(args)
+        children = _start_children(args, _hold_step(args, changes))
         result = _follow(args, changes, children)
     except DemoError as exc:
         sys.stderr.write(f'rimless demo: error: {exc}\n')
@@ -111,9 +117,15 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write('\nrimless demo: interrupted, nodes stopped\n')
         return 0
     finally:
+        # A second Ctrl-C (or a SIGTERM) while the children are stopped must
+        # not cut stop_all short: it would leave a hung child behind.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        stop_all(children)
-        signal.signal(signal.SIGTERM, previous_term)
+        try:
+            stop_all(children)
+        finally:
+            signal.signal(signal.SIGTERM, previous_term)
+            signal.signal(signal.SIGINT, previous_int)
     segments, status = result
     if args.json:
         from rimless_ros.cli import print_json
@@ -127,14 +139,35 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
+class _Interrupt:
+    """SIGINT/SIGTERM handler: raise KeyboardInterrupt once, ignore any later signal."""
+
+    def __init__(self) -> None:
+        """Arm the handler."""
+        self.raised = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        """Raise KeyboardInterrupt the first time only (the demo is then stopping)."""
+        if not self.raised:
+            self.raised = True
+            raise KeyboardInterrupt
 
 
-def _start_children(args: argparse.Namespace) -> List[Child]:
+def _hold_step(args: argparse.Namespace, changes: Sequence[Tuple[int, WheelParams]]) -> int:
+    """
+    Return the simulator's max_steps until the next change: its STEP, else --steps.
+
+    The simulator stops (holds) at exactly that impact, so a change is
+    requested at impact STEP however late the demo sees it; raising max_steps
+    in the same atomic request resumes the run.
+    """
+    return changes[0][0] if changes else int(args.steps)
+
+
+def _start_children(args: argparse.Namespace, max_steps: int) -> List[Child]:
     sim_params: Dict[str, object] = {
         'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
-        'real_time_factor': float(args.real_time_factor), 'max_steps': int(args.steps),
+        'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
         'start_paused': True}
     ana_params: Dict[str, object] = {'use_sim_time': True}
     if args.rrd:
@@ -208,6 +241,7 @@ class _Driver:
         self.last_summary: Dict[str, str] = {}
         self.status: Dict[str, str] = {}
         self.last_impact_wall = time.monotonic()
+        self.bad_impacts = 0  # malformed /rimless/impact messages (ignored)
         latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(JointState, wire.TOPIC_IMPACT, self._on_impact, latched)
@@ -226,7 +260,12 @@ class _Driver:
 
     # -- callbacks ---------------------------------------------------------
     def _on_impact(self, msg: Any) -> None:
-        record = wire.parse_impact(msg)
+        try:
+            record = wire.parse_impact(msg)
+        except (wire.MessageFormatError, ValueError, OverflowError):
+            # A foreign publisher on the topic must not end the demo.
+            self.bad_impacts += 1
+            return
         if self.run_id is None:
             self.run_id = record.run_id
         if record.run_id == self.run_id:
@@ -291,7 +330,8 @@ class _Driver:
                                 'slope or see rimless theory)')
             shown = self.last_step
             while self.changes and self.last_step >= self.changes[0][0]:
-                self._apply(*self.changes.pop(0))
+                step, params = self.changes.pop(0)
+                self._apply(step, params, _hold_step(self.args, self.changes))
             self._progress()
         segments = self._wait_for_analysis()
         self._progress(final=True)
@@ -300,11 +340,19 @@ class _Driver:
     def _stalled(self) -> bool:
         return time.monotonic() - self.last_impact_wall > STALL_TIMEOUT
 
-    def _apply(self, step: int, params: WheelParams) -> None:
+    def _apply(self, step: int, params: WheelParams, max_steps: int) -> None:
+        """
+        Request alpha, phi and the next hold ``max_steps`` in one atomic request.
+
+        The simulator is held at impact ``step`` (max_steps): the stance in
+        progress keeps the old parameters, the change takes effect at impact
+        step + 1 (its alpha_next/phi_next are new), which resumes the run.
+        """
         from rclpy.parameter import Parameter
         request = self.atomic_type.Request()
         request.parameters = [Parameter('alpha', value=params.alpha).to_parameter_msg(),
-                              Parameter('phi', value=params.phi).to_parameter_msg()]
+                              Parameter('phi', value=params.phi).to_parameter_msg(),
+                              Parameter('max_steps', value=int(max_steps)).to_parameter_msg()]
         result = self._call(self.set_atomic, request, 'set_parameters_atomically').result
         if not result.successful:
             raise DemoError(f'the simulator rejected --change {step}: {result.reason}')

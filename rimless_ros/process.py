@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from typing import Dict, List, Optional, Sequence
 
 STOP_TIMEOUT = 10.0
@@ -86,40 +87,70 @@ class Child:
         tail = [line for line in text.splitlines() if line.strip()][-lines:]
         return '\n'.join(tail)
 
-    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL until the child is gone; return its status."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            if self.proc.poll() is not None:
-                break
-            try:
-                self.proc.send_signal(sig)
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                continue
-        if self.proc.poll() is None:
-            self.proc.kill()
-        code = self.proc.wait()
-        return code
+    def stop(self, timeout: float = STOP_TIMEOUT,
+             signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> int:
+        """
+        Send ``signals`` in turn, ``timeout`` [s] each, then SIGKILL; return the status.
 
-    def close(self) -> None:
-        """Stop the child (if needed) and drop its output files."""
-        self.stop()
-        self._out.close()
-        self._err.close()
+        The SIGKILL is in a ``finally``: even an exception while waiting (a
+        KeyboardInterrupt) leaves no child behind.
+        """
+        try:
+            for sig in signals:
+                if self.proc.poll() is not None:
+                    break
+                try:
+                    self.proc.send_signal(sig)
+                    self.proc.wait(timeout=timeout)
+                except subprocess.TimeoutExpired:
+                    continue
+                except OSError:
+                    break  # already gone
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.wait()
+
+    def close(self, timeout: float = STOP_TIMEOUT,
+              signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
+        """Stop the child (if needed, see :meth:`stop`) and drop its output files."""
+        try:
+            self.stop(timeout, signals)
+        finally:
+            self._out.close()
+            self._err.close()
 
 
 def stop_all(children: Sequence[Child], timeout: float = STOP_TIMEOUT) -> None:
-    """Stop every child: SIGINT to all first (they shut down in parallel), then escalate."""
-    for child in children:
-        if child.poll() is None:
+    """
+    Stop every child: SIGINT to all (they shut down in parallel), then escalate.
+
+    The children share one ``timeout`` [s] after SIGINT; a child still running
+    then gets SIGTERM (``timeout`` again) and SIGKILL.  Each child is stopped
+    in its own guard, so an exception (e.g. a KeyboardInterrupt) while
+    waiting for one still stops all the others; the first one is re-raised.
+    """
+    error: Optional[BaseException] = None
+    try:
+        for child in children:
+            if child.poll() is None:
+                try:
+                    child.proc.send_signal(signal.SIGINT)
+                except OSError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for child in children:
             try:
-                child.proc.send_signal(signal.SIGINT)
-            except OSError:
+                child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
                 pass
+    except BaseException as exc:  # noqa: B902 - re-raised below, after the escalation
+        error = exc
     for child in children:
         try:
-            child.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            pass
-    for child in children:
-        child.close()
+            child.close(timeout, signals=(signal.SIGTERM,))
+        except BaseException as exc:  # noqa: B902 - every child is stopped first
+            error = error or exc
+    if error is not None:
+        raise error

@@ -42,13 +42,24 @@ def test_demo_prints_table_and_leaves_nothing():
 
 
 def test_demo_json_follows_a_change():
-    """A --change shows up as a second segment whose eigenvalue is cos^2(new alpha)."""
-    with _demo('--steps', '30', '--change', '10:0.4:0.12', '--json') as proc:
+    """
+    A --change shows up as a second segment whose eigenvalue is cos^2(new alpha).
+
+    As fast as possible (real-time factor 0), where a change applied when the
+    demo sees impact STEP would land impacts late: the simulator holds at
+    STEP, so the change takes effect exactly at impact STEP + 1 (alpha_next
+    new) and the new segment starts at STEP + 2 (analysis segment rules).
+    """
+    step = 10
+    with _demo('--steps', '30', '--change', f'{step}:0.4:0.12', '--json',
+               '--real-time-factor', '0') as proc:
         code = proc.wait(TIMEOUT)
     assert code == 0, proc.output()
     data = json.loads(proc.stdout)
     segs = data['segments']
     assert [(s['alpha'], s['phi']) for s in segs] == [(math.pi / 6.0, 0.1), (0.4, 0.12)]
+    assert (segs[0]['first_step'], segs[0]['last_step']) == (1, step + 1)
+    assert segs[1]['first_step'] == step + 2
     assert segs[-1]['last_step'] == 30
     for s in segs:
         # R_bar is measured per impact: exact up to round-off (eq. 2.14).
@@ -69,6 +80,51 @@ def test_demo_sigint_midrun_stops_children():
     assert code == 0, proc.output()
     assert 'Traceback' not in proc.stderr, proc.output()
     assert not [k for k in kids if pid_alive(k)]
+
+
+def test_demo_second_sigint_while_stopping_is_ignored():
+    """Two SIGINTs (the second while the children are being stopped): exit 0, none left."""
+    with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
+        from sensor_msgs.msg import JointState
+        sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
+        t.wait_for_publishers(sub, timeout=60.0)
+        kids = _descendants(proc.pid)
+        assert len(kids) >= 2, kids
+        proc.proc.send_signal(signal.SIGINT)
+        # The demo reports the interrupt, then stops its children.
+        t.spin_until(lambda: 'interrupted' in proc.stderr, 60.0, 'the interrupt message')
+        proc.proc.send_signal(signal.SIGINT)
+        code = proc.wait(60.0)
+    assert code == 0, proc.output()
+    assert 'Traceback' not in proc.stderr, proc.output()
+    assert not [k for k in kids if pid_alive(k)]
+
+
+def _impact_msg(values):
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    msg.name = list(values)
+    msg.position = [float(v) for v in values.values()]
+    return msg
+
+
+def test_demo_ignores_malformed_impacts():
+    """A foreign /rimless/impact message (bad layout, NaN step) is counted, not fatal."""
+    from types import SimpleNamespace
+
+    from rimless_ros import ros_messages as wire
+    from rimless_ros.demo import _Driver
+    driver = SimpleNamespace(run_id=None, last_step=0, bad_impacts=0, last_impact_wall=0.0)
+    fields = dict.fromkeys(wire.IMPACT_FIELDS, 0.5)
+    bad = [_impact_msg({'step': 1.0}),
+           _impact_msg(dict(fields, step=math.nan)),
+           _impact_msg(dict(fields, step=math.inf))]
+    mismatched = _impact_msg(fields)
+    mismatched.position = mismatched.position[:-1]
+    for msg in bad + [mismatched]:
+        _Driver._on_impact(driver, msg)
+    assert driver.bad_impacts == 4
+    assert (driver.run_id, driver.last_step) == (None, 0)
 
 
 def test_demo_bad_input_is_one_line():
