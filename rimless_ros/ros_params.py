@@ -118,7 +118,8 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               'bounds the output rate so that reliable subscribers keep up',
               f'[1, {MAX_BURST_LIMIT}]', 'immediately', int_range=(1, MAX_BURST_LIMIT)),
     ParamSpec('max_steps', 'integer', 0, 'impacts',
-              'stop advancing after this many impacts of a run (0 = unlimited)',
+              'hold the run at this impact (0 = unlimited); set to or below the current '
+              'step it stops at once, raising it resumes a stopped run',
               '>= 0', 'immediately', int_range=(0, 2 ** 62)),
     ParamSpec('start_paused', 'bool', False, '',
               'start paused (resume with ~/pause false), e.g. to let subscribers of the '
