@@ -143,6 +143,16 @@ class Stance:
             return np.full(t.shape, self.theta0), np.zeros(t.shape)
         return flow.sample(self.model, self.params.omega, self.theta0, self.theta_dot0, t)
 
+    def sample_joint(self, times: np.ndarray) -> tuple:
+        """
+        Return (theta, wheel_rotation, theta_dot) at absolute times [s] (rad, rad, rad/s).
+
+        wheel_rotation = theta + wheel_offset: the body angle, continuous over
+        impacts (what ``/joint_states`` carries as the ``wheel`` joint).
+        """
+        theta, theta_dot = self.sample(times)
+        return theta, theta + self.wheel_offset, theta_dot
+
     def leg_force(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
         """Return the normal leg force m (g cos(theta) - l theta_dot^2) [N]."""
         p = self.params
@@ -392,6 +402,21 @@ class HybridSimulator:
     def request_params(self, params: WheelParams) -> None:
         """Schedule new parameters for the stance after the next impact."""
         self._pending = params
+
+    @property
+    def halt_time(self) -> float:
+        """
+        Return the time [s] where a finished run stops (inf while walking).
+
+        flight: the lift-off instant (the flight stance is valid up to it);
+        at_rest: the start of the stance in which the wheel is trapped or
+        resting (the Zeno rocking that follows is summed, not simulated:
+        :attr:`rest_time`).
+        """
+        if not self.done:
+            return math.inf
+        st = self.stance
+        return st.t_end if self.status == FLIGHT else st.t0
 
     @property
     def done(self) -> bool:
@@ -661,11 +686,11 @@ class SimulationResult:
                 end = min(end, t_max)
             t = np.arange(math.ceil(st.t0 * rate), math.floor(end * rate) + 1) / rate
             t = t[(t >= st.t0) & (t < end)] if k + 1 < len(stances) else t[t >= st.t0]
-            th, v = st.sample(t)
+            th, w, v = st.sample_joint(t)
             out_t.append(t)
             out_th.append(th)
             out_v.append(v)
-            out_w.append(th + st.wheel_offset)
+            out_w.append(w)
             out_s.append(np.full(t.shape, k, dtype=int))
         return {'time': np.concatenate(out_t), 'theta': np.concatenate(out_th),
                 'theta_dot': np.concatenate(out_v), 'wheel_rotation': np.concatenate(out_w),

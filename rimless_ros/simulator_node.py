@@ -191,22 +191,9 @@ def _make_node_class() -> type:
                 delay = (next_tick - 0.5 * period - now - to_sample) % period
             self._anchor = (now + delay, self._sim_time)
 
-        def _halt_time(self) -> float:
-            """
-            Return the sim time [s] where a finished run stops (inf while walking).
-
-            flight: the lift-off instant (the flight stance is shown up to it);
-            at_rest: the start of the trapped stance (the Zeno rocking that
-            follows is not simulated, see rimless_ros.model).
-            """
-            if not self._sim.done:
-                return math.inf
-            st = self._sim.stance
-            return st.t_end if self._sim.status == 'flight' else st.t0
-
         def _advancing(self) -> bool:
             return not (self._paused or self._stopped_reason
-                        or self._sim_time >= self._halt_time())
+                        or self._sim_time >= self._sim.halt_time)
 
         def _tick(self) -> None:
             """Publish the samples and impacts due now (see the module docstring)."""
@@ -246,7 +233,7 @@ def _make_node_class() -> type:
                 # New-grid instants of the stance that already ended (rate change).
                 self._publish_stance(self._prev_stance, target_k, rate)
             while True:
-                halt = self._halt_time()
+                halt = self._sim.halt_time
                 if t_target >= halt:
                     t_target = halt
                     target_k = min(target_k, math.floor(halt * rate))
@@ -294,19 +281,17 @@ def _make_node_class() -> type:
 
         def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
             """Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message)."""
-            theta, theta_dot = stance.sample(times)
-            theta = np.atleast_1d(theta)
-            theta_dot = np.atleast_1d(theta_dot)
+            theta, wheel, theta_dot = (np.atleast_1d(x) for x in stance.sample_joint(times))
             # publish() serialises synchronously, so one message object can be
             # refilled per sample (saves building a JointState per sample).
             msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
             msg.header.frame_id = self._values['frame_id']
             stamp = msg.header.stamp
-            offset = stance.wheel_offset
             publish = self._pub_js.publish
-            for t, th, v in zip(times.tolist(), theta.tolist(), theta_dot.tolist()):
+            for t, th, w, v in zip(times.tolist(), theta.tolist(), wheel.tolist(),
+                                   theta_dot.tolist()):
                 stamp.sec, stamp.nanosec = wire.seconds_to_stamp_fields(t)
-                msg.position = [th, th + offset]
+                msg.position = [th, w]
                 msg.velocity = [v, v]
                 publish(msg)
 

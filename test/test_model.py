@@ -436,3 +436,21 @@ def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
     assert last_b.wheel_offset == pytest.approx(last_s.wheel_offset, rel=1e-13)
     if sim.rest_time is not None:
         assert batched.rest_time == pytest.approx(sim.rest_time, rel=1e-12)
+
+
+def test_halt_time_and_joint_samples():
+    p = WheelParams(math.pi / 6, 0.1)
+    sim = model.HybridSimulator(p, 'nonlinear')
+    assert sim.halt_time == math.inf
+    v_max_plus = p.omega * math.sqrt(math.cos(p.theta_plus))
+    sim.reset(theta_dot0=0.97 * v_max_plus)
+    assert sim.status == model.FLIGHT and sim.halt_time == sim.stance.t_end
+    sim.reset(theta_dot0=0.0)
+    assert sim.status == model.AT_REST and sim.halt_time == sim.stance.t0
+    sim.reset(theta_dot0=2.0)
+    sim.step()
+    st = sim.stance
+    t = np.linspace(st.t0, st.t_end, 5)
+    theta, wheel, theta_dot = st.sample_joint(t)
+    np.testing.assert_allclose(wheel - theta, st.wheel_offset, rtol=1e-14)
+    assert st.wheel_offset == pytest.approx(p.alpha, rel=1e-15)  # one forward step
