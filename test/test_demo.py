@@ -67,14 +67,20 @@ def test_demo_json_follows_a_change():
         assert s['eigenvalue_theory'] == pytest.approx(math.cos(s['alpha']) ** 2, rel=1e-12)
 
 
+def _children_once_running(proc, t):
+    """Wait until the demo's simulator publishes impacts; return the demo's descendants."""
+    from sensor_msgs.msg import JointState
+    sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
+    t.wait_for_publishers(sub, timeout=60.0)
+    kids = _descendants(proc.pid)
+    assert len(kids) >= 2, kids
+    return kids
+
+
 def test_demo_sigint_midrun_stops_children():
     """SIGINT to the demo while running: clean exit, no child process left."""
     with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
-        from sensor_msgs.msg import JointState
-        sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
-        t.wait_for_publishers(sub, timeout=60.0)
-        kids = _descendants(proc.pid)
-        assert len(kids) >= 2, kids
+        kids = _children_once_running(proc, t)
         proc.proc.send_signal(signal.SIGINT)
         code = proc.wait(60.0)
     assert code == 0, proc.output()
@@ -85,11 +91,7 @@ def test_demo_sigint_midrun_stops_children():
 def test_demo_second_sigint_while_stopping_is_ignored():
     """Two SIGINTs (the second while the children are being stopped): exit 0, none left."""
     with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
-        from sensor_msgs.msg import JointState
-        sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
-        t.wait_for_publishers(sub, timeout=60.0)
-        kids = _descendants(proc.pid)
-        assert len(kids) >= 2, kids
+        kids = _children_once_running(proc, t)
         proc.proc.send_signal(signal.SIGINT)
         # The demo reports the interrupt, then stops its children.
         t.spin_until(lambda: 'interrupted' in proc.stderr, 60.0, 'the interrupt message')
