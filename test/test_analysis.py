@@ -229,28 +229,15 @@ def test_late_start_and_backward_impact():
     assert res[6].r_bar_est is not None and res[7].q_bar_est is not None
 
 
-def test_invalid_record_rejected_without_state_change():
+@pytest.mark.parametrize('field', ['alpha', 'alpha_next'])
+def test_invalid_record_rejected_without_state_change(field):
+    # An invalid alpha (this stance) or alpha_next (the next one) must be
+    # rejected before the analyzer stores the record: re-sending the valid
+    # record then continues the segment.
     mdl = 'linear'
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
     recs = records(model.simulate(p, mdl, 6).impacts, mdl)
-    bad = replace(recs[3], impact=replace(recs[3].impact, alpha=0.0))
-    events = []
-    pipe = AnalysisPipeline(log=lambda level, text: events.append((level, text)))
-    for r in recs[:3]:
-        pipe.on_impact(r)
-    assert pipe.on_impact(bad) is None
-    assert pipe.rejected == 1 and 'alpha must be in' in events[-1][1]
-    res = pipe.on_impact(recs[3])
-    assert res.segment == 0 and res.q_bar_est is not None
-
-
-def test_invalid_next_params_rejected_without_state_change():
-    # alpha_next = 0 (invalid) must be rejected before the analyzer stores
-    # the record: re-sending the valid record then continues the segment.
-    mdl = 'linear'
-    p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
-    recs = records(model.simulate(p, mdl, 6).impacts, mdl)
-    bad = replace(recs[3], impact=replace(recs[3].impact, alpha_next=0.0))
+    bad = replace(recs[3], impact=replace(recs[3].impact, **{field: 0.0}))
     events = []
     pipe = AnalysisPipeline(log=lambda level, text: events.append((level, text)))
     for r in recs[:3]:

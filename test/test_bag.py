@@ -53,6 +53,29 @@ def _bin(name: str) -> str:
 # synthetic bags
 # ---------------------------------------------------------------------------
 
+class _Msgs:
+    """rosbags constructors for the simulator's message types (one typestore)."""
+
+    def __init__(self) -> None:
+        types = rbag.default_typestore().types
+        self.Time = types['builtin_interfaces/msg/Time']
+        self.Header = types['std_msgs/msg/Header']
+        self.JointState = types[rbag.MSG_JOINT_STATE]
+        self.Clock = types[rbag.MSG_CLOCK]
+        self.Status = types[rbag.MSG_DIAGNOSTIC_STATUS]
+        self.KeyValue = types['diagnostic_msgs/msg/KeyValue']
+
+    def header(self, t: float) -> Any:
+        sec, nsec = wire.seconds_to_stamp_fields(t)
+        return self.Header(stamp=self.Time(sec=sec, nanosec=nsec), frame_id='')
+
+    def status(self, word: str, values: Dict[str, Any]) -> Any:
+        kvs = [self.KeyValue(key=k, value=wire.kv_text(values.get(k)))
+               for k in wire.STATUS_KEYS]
+        return self.Status(level=0, name='rimless simulator', message=word,
+                           hardware_id='rimless_ros', values=kvs)
+
+
 def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 4242,
                  model_name: str = 'nonlinear') -> List[Tuple[float, int, str, Any]]:
     """
@@ -61,28 +84,16 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
     Per stance: the joint-state samples of the stance, then the impact that
     ends it, then /clock; /rimless/status at start and at the end.
     """
-    ts = rbag.default_typestore()
-    T = ts.types
-    Time = T['builtin_interfaces/msg/Time']
-    Header = T['std_msgs/msg/Header']
-    JointState = T[rbag.MSG_JOINT_STATE]
-    Clock = T[rbag.MSG_CLOCK]
-    Status = T[rbag.MSG_DIAGNOSTIC_STATUS]
-    KeyValue = T['diagnostic_msgs/msg/KeyValue']
-
-    def header(t: float) -> Any:
-        sec, nsec = wire.seconds_to_stamp_fields(t)
-        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='')
+    msgs = _Msgs()
+    JointState, Clock, header = msgs.JointState, msgs.Clock, msgs.header
 
     def status(t: float, word: str, step: int) -> Any:
-        values = {'status': word, 'reason': word, 'step': step, 'time': t,
-                  'alpha': params.alpha, 'phi': params.phi, 'mass': params.mass,
-                  'leg_length': params.leg_length, 'gravity': params.gravity,
-                  'model': model_name, 'theta_dot0': result.theta_dot0, 'paused': False,
-                  'run_id': run_id, 'pending_alpha': None, 'pending_phi': None}
-        kvs = [KeyValue(key=k, value=wire.kv_text(values.get(k))) for k in wire.STATUS_KEYS]
-        return Status(level=0, name='rimless simulator', message=word,
-                      hardware_id='rimless_ros', values=kvs)
+        return msgs.status(word, {
+            'status': word, 'reason': word, 'step': step, 'time': t, 'alpha': params.alpha,
+            'phi': params.phi, 'mass': params.mass, 'leg_length': params.leg_length,
+            'gravity': params.gravity, 'model': model_name,
+            'theta_dot0': result.theta_dot0, 'paused': False, 'run_id': run_id,
+            'pending_alpha': None, 'pending_phi': None})
 
     result = model.simulate(params, model_name, steps)
     samples = result.sample(rate)
@@ -97,7 +108,7 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
                          effort=np.array([], dtype=float))
         out.append((float(t), 1, wire.TOPIC_JOINT_STATES, msg))
         sec, nsec = wire.seconds_to_stamp_fields(float(t))
-        out.append((float(t), 2, wire.TOPIC_CLOCK, Clock(clock=Time(sec=sec, nanosec=nsec))))
+        out.append((float(t), 2, wire.TOPIC_CLOCK, Clock(clock=msgs.Time(sec=sec, nanosec=nsec))))
     for impact in result.impacts:
         record = wire.ImpactRecord(impact=impact, mass=params.mass,
                                    leg_length=params.leg_length, gravity=params.gravity,
@@ -265,17 +276,8 @@ def live_messages(params: WheelParams, new_params: WheelParams, change_step: int
     parameters change to ``new_params`` at impact ``change_step``.  Sample
     times never coincide with an impact.
     """
-    ts = rbag.default_typestore()
-    T = ts.types
-    Time = T['builtin_interfaces/msg/Time']
-    Header = T['std_msgs/msg/Header']
-    JointState = T[rbag.MSG_JOINT_STATE]
-    Status = T[rbag.MSG_DIAGNOSTIC_STATUS]
-    KeyValue = T['diagnostic_msgs/msg/KeyValue']
-
-    def header(t: float) -> Any:
-        sec, nsec = wire.seconds_to_stamp_fields(t)
-        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='')
+    msgs = _Msgs()
+    JointState, header = msgs.JointState, msgs.header
 
     def joint_state(names: Any, pos: Any, vel: Any, t: float) -> Any:
         return JointState(header=header(t), name=list(names),
@@ -288,10 +290,7 @@ def live_messages(params: WheelParams, new_params: WheelParams, change_step: int
               'leg_length': params.leg_length, 'gravity': params.gravity,
               'model': 'nonlinear', 'theta_dot0': sim.stance.theta_dot0, 'paused': False,
               'run_id': run_id}
-    status = Status(level=0, name='rimless simulator', message='walking',
-                    hardware_id='rimless_ros',
-                    values=[KeyValue(key=k, value=wire.kv_text(values.get(k)))
-                            for k in wire.STATUS_KEYS])
+    status = msgs.status('walking', values)
     out: List[Tuple[float, int, str, Any]] = [(0.0, 0, wire.TOPIC_STATUS, status)]
     stances = []
     for n in range(1, steps + 1):
