@@ -237,7 +237,7 @@ def _node_class() -> type:
                        'durability': DurabilityPolicy.TRANSIENT_LOCAL}
             self._js_sub = self.create_subscription(
                 JointState, rm.TOPIC_JOINT_STATES, self._on_joint_state,
-                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+                QoSProfile(depth=rm.JOINT_STATES_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
             self.create_subscription(JointState, rm.TOPIC_IMPACT, self._on_impact,
                                      QoSProfile(depth=1000, **latched))
             self.create_subscription(DiagnosticStatus, rm.TOPIC_STATUS, self._on_status,

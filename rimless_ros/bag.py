@@ -71,7 +71,7 @@ class TopicSpec:
 
 
 TOPIC_SPECS: Dict[str, TopicSpec] = {
-    wire.TOPIC_JOINT_STATES: TopicSpec(MSG_JOINT_STATE, 10),
+    wire.TOPIC_JOINT_STATES: TopicSpec(MSG_JOINT_STATE, wire.JOINT_STATES_DEPTH),
     wire.TOPIC_CLOCK: TopicSpec(MSG_CLOCK, 10),
     wire.TOPIC_IMPACT: TopicSpec(MSG_JOINT_STATE, 1000, True),
     wire.TOPIC_STATUS: TopicSpec(MSG_DIAGNOSTIC_STATUS, 1, True),

@@ -75,7 +75,8 @@ def qos_profiles() -> Dict[str, Any]:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     reliable = {'reliability': ReliabilityPolicy.RELIABLE, 'history': HistoryPolicy.KEEP_LAST}
     return {
-        'joint_states': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
+        'joint_states': QoSProfile(depth=wire.JOINT_STATES_DEPTH,
+                                   durability=DurabilityPolicy.VOLATILE, **reliable),
         'clock': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
         'impact': QoSProfile(depth=IMPACT_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              **reliable),
