@@ -59,9 +59,9 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'rimless = rimless_ros.cli:main',
-            'rimless_simulator = rimless_ros.simulator_node:main',
-            'rimless_analyzer = rimless_ros.analyzer_node:main',
+            'rimless = rimless_ros.cli.main:main',
+            'rimless_simulator = rimless_ros.ros.simulator_node:main',
+            'rimless_analyzer = rimless_ros.ros.analyzer_node:main',
         ],
     },
 )

@@ -25,10 +25,10 @@ import time
 import numpy as np
 import rerun as rr
 
-from rimless_ros import model
-from rimless_ros.params import WheelParams
-from rimless_ros.rerun_log import (DEFAULT_BATCH_SIZE, RerunLogger, spoke_count, to_view,
-                                   wheel_geometry)
+from rimless_ros.core import hybrid as model
+from rimless_ros.core.params import WheelParams
+from rimless_ros.visualization.rerun_logger import (DEFAULT_BATCH_SIZE, RerunLogger,
+                                                    spoke_count, to_view, wheel_geometry)
 
 
 def walk(samples: int):

@@ -31,8 +31,8 @@ import statistics
 import sys
 import time
 
-from rimless_ros import ros_messages as wire
-from rimless_ros.process import Child, node_command, ros_param_args, stop_all
+from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
+from rimless_ros.ros import wire
 
 DURATION = 8.0
 TIMEOUT = 30.0
@@ -59,7 +59,7 @@ def raw_publisher(duration):
     from sensor_msgs.msg import JointState
     rclpy.init()
     node = rclpy.create_node('raw_pub')
-    from rimless_ros.simulator_node import qos_profiles
+    from rimless_ros.ros.simulator_node import qos_profiles
     pub = node.create_publisher(JointState, '/raw_joint_states', qos_profiles()['joint_states'])
     deadline = time.monotonic() + TIMEOUT
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
@@ -108,7 +108,7 @@ def reference_publisher(duration):
     from sensor_msgs.msg import JointState
     rclpy.init()
     node = rclpy.create_node('rimless_bench_reference')
-    from rimless_ros.simulator_node import qos_profiles
+    from rimless_ros.ros.simulator_node import qos_profiles
     pub = node.create_publisher(JointState, REFERENCE_TOPIC, qos_profiles()['joint_states'])
 
     def tick():
@@ -175,9 +175,10 @@ class Bench:
 
 def start_pipeline(sim_params):
     sim = Child('rimless_simulator', node_command('rimless_simulator',
-                                                  'rimless_ros.simulator_node')
+                                                  'rimless_ros.ros.simulator_node')
                 + ros_param_args(dict(sim_params, start_paused=True)))
-    ana = Child('rimless_analyzer', node_command('rimless_analyzer', 'rimless_ros.analyzer_node')
+    ana = Child('rimless_analyzer', node_command('rimless_analyzer',
+                                                 'rimless_ros.ros.analyzer_node')
                 + ros_param_args({'use_sim_time': True}))
     return sim, ana
 
@@ -198,7 +199,7 @@ def measure_pipeline_max(b, duration, burst):
                 if s.name == COUNTERS:
                     got['counters'].append({kv.key: kv.value for kv in s.values})
         sub = b.node.create_subscription(DiagnosticArray, wire.TOPIC_DIAGNOSTICS, on_diag, 10)
-        from rimless_ros.simulator_node import qos_profiles
+        from rimless_ros.ros.simulator_node import qos_profiles
         st = b.node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
                                         lambda m: got.__setitem__('status', wire.parse_status(m)),
                                         qos_profiles()['status'])
@@ -325,7 +326,7 @@ def main():
         return raw_subscriber(args.duration)
     if args.ref_pub:
         return reference_publisher(args.duration)
-    from rimless_ros.ros_params import SPECS
+    from rimless_ros.ros.parameters import SPECS
     load_before = os.getloadavg()[0]
     raw = None if args.real_time_only else measure_raw(args.duration)
     b = Bench()

@@ -27,7 +27,7 @@ import tempfile
 import time
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Set
 
-from rimless_ros.process import ros_param_args
+from rimless_ros.cli.processes import ros_param_args
 
 DISCOVERY_TIMEOUT = 20.0
 """Seconds to wait for DDS discovery (matching, services); discovery takes ~2.6 s."""

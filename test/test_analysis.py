@@ -1,5 +1,5 @@
 """
-Tests of rimless_ros.analysis and rimless_ros.pipeline against the paper's closed forms.
+Tests of rimless_ros.core.step_analysis and .pipeline against the paper's closed forms.
 
 Impacts come from the exact simulator (model.simulate / HybridSimulator).
 Tolerances:
@@ -20,10 +20,12 @@ import math
 import numpy as np
 import pytest
 
-from rimless_ros import analysis, model, theory
-from rimless_ros.params import WheelParams
-from rimless_ros.pipeline import AnalysisPipeline
-from rimless_ros.ros_messages import ImpactRecord
+from rimless_ros.core import hybrid as model
+from rimless_ros.core import step_analysis as analysis
+from rimless_ros.core import theory
+from rimless_ros.core.params import WheelParams
+from rimless_ros.core.pipeline import AnalysisPipeline
+from rimless_ros.ros.wire import ImpactRecord
 
 NOISE = 1e-5
 ALPHAS = (math.pi / 3, math.pi / 4, math.pi / 5, math.pi / 6, math.pi / 8)

@@ -16,8 +16,10 @@ import tempfile
 
 import pytest
 
-from rimless_ros import model, ros_messages as rm, theory
-from rimless_ros.params import WheelParams
+from rimless_ros.core import hybrid as model
+from rimless_ros.core import theory
+from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import wire as rm
 
 import ros_helpers  # noqa: I100 - test/ helper module (on sys.path via rootdir conftest)
 pytestmark = pytest.mark.ros

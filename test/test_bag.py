@@ -1,9 +1,9 @@
 """
-Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.bag).
+Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.cli.bags).
 
 Bags are generated in temporary directories:
 
-* synthetic: a :func:`rimless_ros.model.simulate` run written with rosbags
+* synthetic: a :func:`rimless_ros.core.hybrid.simulate` run written with rosbags
   on the simulator's topics, types and QoS (joint states sampled with
   ``SimulationResult.sample``, impacts in ``ros_messages`` field order,
   status), in the order the simulator publishes them;
@@ -32,10 +32,10 @@ from typing import Any, Dict, List, Tuple
 import numpy as np
 import pytest
 
-from rimless_ros import bag as rbag
-from rimless_ros import model
-from rimless_ros import ros_messages as wire
-from rimless_ros.params import WheelParams
+from rimless_ros.cli import bags as rbag
+from rimless_ros.core import hybrid as model
+from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import wire
 
 EPOCH_NS = 1_765_500_000_000_000_000
 """Log time [ns since the epoch] of sim time 0 in the synthetic bags."""
@@ -140,7 +140,7 @@ def write_bag(path: Path, messages: List[Tuple[float, int, str, Any]]) -> None:
 
 def feed_direct(messages: List[Tuple[float, int, str, Any]]) -> Any:
     """Feed the in-memory messages to AnalysisPipeline, as the live analyzer does."""
-    from rimless_ros.pipeline import AnalysisPipeline
+    from rimless_ros.core.pipeline import AnalysisPipeline
     pipeline = AnalysisPipeline()
     analyses = []
     for _, _, topic, msg in messages:
@@ -326,7 +326,7 @@ def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
     K = m l^2 theta_dot^2 / 2 (eq. 3.005) with the m, l of the sample's own
     stance, and E = K + m g l cos(theta) constant within each (nonlinear) stance.
     """
-    from rimless_ros.pipeline import AnalysisPipeline
+    from rimless_ros.core.pipeline import AnalysisPipeline
     params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7)
     changed = params.replace(mass=3.0, leg_length=0.9)
     rate = 500.0
@@ -431,8 +431,8 @@ def rrd_content(path: Path) -> Dict[Tuple[str, bool], List[str]]:
 
 def test_replay_rrd_equals_direct_logging(synthetic: Dict[str, Any], tmp_path: Path) -> None:
     """The replay's .rrd has the entities and rows of the same messages logged in-process."""
-    from rimless_ros.pipeline import AnalysisPipeline
-    from rimless_ros.rerun_log import RerunLogger
+    from rimless_ros.core.pipeline import AnalysisPipeline
+    from rimless_ros.visualization.rerun_logger import RerunLogger
     direct_rrd = tmp_path / 'direct.rrd'
     sink = RerunLogger(mode='file', target=str(direct_rrd))
     pipeline = AnalysisPipeline(sink=sink)
@@ -595,7 +595,7 @@ def test_replay_rrd_save_failure_is_one_line(tmp_path: Path, synthetic: Dict[str
     """Rerun failing to create the file (RuntimeError) becomes a usage error."""
     import rerun as rr
 
-    from rimless_ros import cli
+    from rimless_ros.cli import main as cli
 
     def fail(self: Any, path: str, **kw: Any) -> None:
         raise RuntimeError('Failed to create file: Permission denied (os error 13)')

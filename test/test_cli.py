@@ -8,15 +8,16 @@ import sys
 
 import numpy as np
 import pytest
-from rimless_ros import model, theory
-from rimless_ros.params import WheelParams
+from rimless_ros.core import hybrid as model
+from rimless_ros.core import theory
+from rimless_ros.core.params import WheelParams
 
 BIN = os.path.join(os.path.dirname(sys.executable), 'rimless')
 
 
 def rimless(*args, check=True):
     """Run the installed console script (as a user would) and return the process."""
-    cmd = [BIN] if os.path.exists(BIN) else [sys.executable, '-m', 'rimless_ros.cli']
+    cmd = [BIN] if os.path.exists(BIN) else [sys.executable, '-m', 'rimless_ros.cli.main']
     proc = subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True,
                           timeout=120)
     if check:
@@ -138,7 +139,7 @@ def test_sweep_csv_and_npz(tmp_path):
 ])
 def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
     proc = subprocess.run(([BIN] if os.path.exists(BIN) else
-                           [sys.executable, '-m', 'rimless_ros.cli']) + args,
+                           [sys.executable, '-m', 'rimless_ros.cli.main']) + args,
                           capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert proc.returncode == 2
     assert proc.stdout == ''
@@ -150,7 +151,8 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
 
 def test_unforeseen_errors_are_one_line_not_a_traceback(monkeypatch, capsys):
     """The last-resort handler: an unexpected exception becomes one line and exit 1."""
-    from rimless_ros import cli, theory as th
+    from rimless_ros.cli import main as cli
+    from rimless_ros.core import theory as th
 
     def broken(_params):
         raise RuntimeError('boom\nsecond line')

@@ -16,7 +16,7 @@ TIMEOUT = 120.0
 
 def _demo(*args):
     rimless = os.path.join(os.path.dirname(sys.executable), 'rimless')
-    cmd = [rimless] if os.path.exists(rimless) else [sys.executable, '-m', 'rimless_ros.cli']
+    cmd = [rimless] if os.path.exists(rimless) else [sys.executable, '-m', 'rimless_ros.cli.main']
     return NodeProcess(cmd + ['demo'] + list(args))
 
 
@@ -114,8 +114,8 @@ def test_demo_ignores_malformed_impacts():
     """A foreign /rimless/impact message (bad layout, NaN step) is counted, not fatal."""
     from types import SimpleNamespace
 
-    from rimless_ros import ros_messages as wire
-    from rimless_ros.demo import _Driver
+    from rimless_ros.cli.demo import _Driver
+    from rimless_ros.ros import wire
     driver = SimpleNamespace(run_id=None, last_step=0, bad_impacts=0, last_impact_wall=0.0)
     fields = dict.fromkeys(wire.IMPACT_FIELDS, 0.5)
     bad = [_impact_msg({'step': 1.0}),
@@ -139,7 +139,7 @@ def test_demo_bad_input_is_one_line():
 
 def test_demo_below_phi_min_ends_at_rest():
     """No gait (phi < phi_min): the demo reports at_rest with the steps done, exit 0."""
-    from rimless_ros import theory
+    from rimless_ros.core import theory
     alpha = math.pi / 6
     phi = 0.5 * theory.phi_min(alpha, 'nonlinear')
     with _demo('--steps', '50', '--alpha', repr(alpha), '--phi', repr(phi), '--json') as proc:

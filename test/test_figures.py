@@ -14,8 +14,10 @@ import sys
 import numpy as np
 import pytest
 
-from rimless_ros import cli, figures, theory
-from rimless_ros.params import WheelParams
+from rimless_ros.cli import main as cli
+from rimless_ros.core import theory
+from rimless_ros.core.params import WheelParams
+from rimless_ros.visualization import paper_recording as figures
 
 sys.path.insert(0, os.path.dirname(__file__))
 from rrd_reader import read_rrd, verify  # noqa: E402

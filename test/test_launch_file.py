@@ -9,7 +9,8 @@ parameters the nodes declare.
 import ast
 import os
 
-from rimless_ros import analyzer_node, ros_params
+from rimless_ros.ros import analyzer_node
+from rimless_ros.ros import parameters as ros_params
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -4,8 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from rimless_ros import model, stance, theory
-from rimless_ros.params import ParameterError, WheelParams
+from rimless_ros.core import flows as stance
+from rimless_ros.core import hybrid as model
+from rimless_ros.core import theory
+from rimless_ros.core.params import ParameterError, WheelParams
 
 ALPHAS = [math.pi / 3, math.pi / 4, math.pi / 5, math.pi / 6, math.pi / 8]
 PHIS = np.linspace(0.02, 0.2, 10)

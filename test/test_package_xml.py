@@ -16,9 +16,9 @@ RUN_DEPS = (
 )
 TEST_DEPS = ('ament_flake8', 'ament_pep257', 'python3-pytest', 'python3-hypothesis')
 CONSOLE_SCRIPTS = (
-    'rimless = rimless_ros.cli:main',
-    'rimless_simulator = rimless_ros.simulator_node:main',
-    'rimless_analyzer = rimless_ros.analyzer_node:main',
+    'rimless = rimless_ros.cli.main:main',
+    'rimless_simulator = rimless_ros.ros.simulator_node:main',
+    'rimless_analyzer = rimless_ros.ros.analyzer_node:main',
 )
 
 

@@ -5,8 +5,10 @@ import math
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from rimless_ros import model, stance, theory
-from rimless_ros.params import phi_limit, WheelParams
+from rimless_ros.core import flows as stance
+from rimless_ros.core import hybrid as model
+from rimless_ros.core import theory
+from rimless_ros.core.params import phi_limit, WheelParams
 from scipy.integrate import quad
 
 

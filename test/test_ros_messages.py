@@ -3,8 +3,9 @@
 import math
 
 import pytest
-from rimless_ros import model, ros_messages as wire
-from rimless_ros.params import WheelParams
+from rimless_ros.core import hybrid as model
+from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import wire
 
 
 def _record(**kw):

@@ -9,10 +9,10 @@ import math
 import signal
 
 import pytest
-from rimless_ros import ros_messages as wire
-from rimless_ros import theory
-from rimless_ros.model import default_theta_dot0, simulate
-from rimless_ros.params import WheelParams
+from rimless_ros.core import theory
+from rimless_ros.core.hybrid import default_theta_dot0, simulate
+from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import wire
 from ros_helpers import (get_parameters, set_parameters, start_node, TestNode)
 
 pytestmark = pytest.mark.ros
@@ -24,7 +24,7 @@ ROUND_OFF = 1e-12
 
 
 def _qos():
-    from rimless_ros.simulator_node import qos_profiles
+    from rimless_ros.ros.simulator_node import qos_profiles
     return qos_profiles()
 
 

@@ -2,7 +2,7 @@
 Online stability analysis of the rimless wheel from its impacts and joint states.
 
 Pure module (numpy + the core): the analyzer node and the offline bag replay
-both run it, through :class:`rimless_ros.pipeline.AnalysisPipeline`.
+both run it, through :class:`rimless_ros.core.pipeline.AnalysisPipeline`.
 
 Symbols follow Asano's paper.  For impact n (a step), theta_dot^-_n and
 theta_dot^+_n [rad/s] are the rates just before and after it, and the state
@@ -65,9 +65,9 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from rimless_ros import theory
-from rimless_ros.model import FORWARD
-from rimless_ros.params import ParameterError, WheelParams
+from rimless_ros.core import theory
+from rimless_ros.core.hybrid import FORWARD
+from rimless_ros.core.params import ParameterError, WheelParams
 
 ABS_FLOOR = 1e-12
 """Default absolute noise floor [rad/s] of errors and rate differences."""

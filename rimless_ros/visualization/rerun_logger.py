@@ -17,7 +17,7 @@ Entities (x horizontal downhill, z up; Rerun's 2D views point y down, so the
   ``/world/hub_path``: the wheel walking down the slope; ``/world/hub_frame``
   is a transform to the hub, the origin of the close-up view that follows
   the wheel.  The stance foot
-  moves only at impacts (:func:`rimless_ros.model.next_foot`); the hub is
+  moves only at impacts (:func:`rimless_ros.core.hybrid.next_foot`); the hub is
   foot + l (sin(theta), cos(theta)); spoke k points from the hub along
   -(sin(theta - k alpha), cos(theta - k alpha)), k = 0..n-1, n = round(2 pi /
   alpha), k = 0 is the stance leg; ``marker_spoke`` is the body-fixed spoke
@@ -66,11 +66,11 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rimless_ros import theory
-from rimless_ros.analysis import energies as stance_energies, Theory
-from rimless_ros.model import initial_foot, next_foot
-from rimless_ros.params import WheelParams
-from rimless_ros.pipeline import params_from_status
+from rimless_ros.core import theory
+from rimless_ros.core.hybrid import initial_foot, next_foot
+from rimless_ros.core.params import WheelParams
+from rimless_ros.core.pipeline import params_from_status
+from rimless_ros.core.step_analysis import energies as stance_energies, Theory
 
 MODES = ('off', 'file', 'grpc')
 DEFAULT_GRPC_URL = 'rerun+http://127.0.0.1:9876/proxy'
@@ -103,7 +103,7 @@ LEVELS = {'walking': 'INFO', 'at_rest': 'WARN', 'flight': 'ERROR'}
 ENERGY_KEYS = ('kinetic', 'potential', 'potential_linearized', 'linearized', 'nonlinear')
 """Energies logged under ``/plots/energy/`` [J]."""
 ENERGY_ALIASES = {'energy_linearized': 'linearized', 'energy_nonlinear': 'nonlinear'}
-"""Keys of :func:`rimless_ros.analysis.energies` mapped to :data:`ENERGY_KEYS`."""
+"""Keys of :func:`rimless_ros.core.step_analysis.energies` mapped to :data:`ENERGY_KEYS`."""
 
 
 def to_view(x: Any, z: Any) -> np.ndarray:
@@ -360,7 +360,7 @@ class RerunLogger:
         """
         Log one impact (``ros_messages.ImpactRecord``) and its analysis (or None).
 
-        Moves the stance foot (:func:`rimless_ros.model.next_foot`), logs the
+        Moves the stance foot (:func:`rimless_ros.core.hybrid.next_foot`), logs the
         impact velocities, the analysis estimates next to their theory lines,
         and text events for parameter changes and backward impacts.  The
         analysis' own ``events`` (segment start, gap = lost steps, reset) are
@@ -596,7 +596,7 @@ class RerunLogger:
         """
         Return the :data:`ENERGY_KEYS` energies [J] of samples in stances ``idx``.
 
-        :func:`rimless_ros.analysis.energies` (eqs. 3.005, 3.01, 3.03) with
+        :func:`rimless_ros.core.step_analysis.energies` (eqs. 3.005, 3.01, 3.03) with
         the m, l, g of each sample's stance, one call per stance.
         """
         out = {key: np.full(theta.shape, np.nan) for key in ENERGY_KEYS}
@@ -790,7 +790,7 @@ class RerunLogger:
             if err is not None and math.isfinite(err) and err != 0.0:
                 rec.log(f'stability/step_error/{side}', rr.Scalars(math.log10(abs(err))))
         # analysis.events (segment starts, gaps = lost steps, resets) are logged
-        # by the caller through log_event (rimless_ros.pipeline), not twice here.
+        # by the caller through log_event (rimless_ros.core.pipeline), not twice here.
 
 
 _README = """# rimless_ros live recording
@@ -817,8 +817,8 @@ def plot_ranges(params: Optional[WheelParams], model: str = 'nonlinear',
     """
     if params is None:
         return {}
-    from rimless_ros import stance
-    from rimless_ros.model import default_theta_dot0
+    from rimless_ros.core import flows as stance
+    from rimless_ros.core.hybrid import default_theta_dot0
     omega = params.omega
     v0 = default_theta_dot0(params, model) if theta_dot0 is None else theta_dot0
     v_top = math.sqrt(max(stance.speed_squared_at(model, omega, params.theta_plus, v0,

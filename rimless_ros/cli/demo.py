@@ -11,7 +11,7 @@ sends ALPHA, PHI and max_steps = the next STEP (else --steps) in one
 ``set_parameters_atomically`` request, which resumes the run: the change
 takes effect at impact STEP + 1 (eq. 2.10 with the old alpha; its
 alpha_next/phi_next are new), so impact STEP + 2 is the first of the new
-segment (:mod:`rimless_ros.analysis` segment rules).  Finally it
+segment (:mod:`rimless_ros.core.step_analysis` segment rules).  Finally it
 asks the analyzer (``/analyzer/summary``) for its per-segment
 results: the table shows the closed forms (theta_dot^-_eq, theta_dot^+_eq
 eq. 2.12, T*, R_bar eq. 2.14, Q_bar eq. 4.12, eigenvalue eq. 4.13) next to
@@ -31,10 +31,10 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from rimless_ros import ros_messages as wire
-from rimless_ros.model import AT_REST, FLIGHT
-from rimless_ros.params import MODELS, ParameterError, WheelParams
-from rimless_ros.process import Child, node_command, ros_param_args, stop_all
+from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
+from rimless_ros.core.hybrid import AT_REST, FLIGHT
+from rimless_ros.core.params import MODELS, ParameterError, WheelParams
+from rimless_ros.ros import wire
 
 DISCOVERY_TIMEOUT = 30.0
 """Seconds to wait for the nodes to come up and match (discovery takes ~2.6 s)."""
@@ -63,7 +63,7 @@ def _change(text: str) -> Tuple[int, float, float]:
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Add the ``rimless demo`` options."""
-    from rimless_ros.cli import finite_float, positive_int
+    from rimless_ros.cli.main import finite_float, positive_int
     parser.add_argument('--steps', type=positive_int, default=50,
                         help='impacts to simulate (50)')
     parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
@@ -84,7 +84,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
     """Check every parameter set up front (one-line errors, nothing started)."""
-    from rimless_ros.cli import UsageError
+    from rimless_ros.cli.main import UsageError
     WheelParams(alpha=args.alpha, phi=args.phi)
     if args.real_time_factor < 0.0:
         raise UsageError(f'--real-time-factor must be >= 0, got {args.real_time_factor!r}')
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGINT, previous_int)
     segments, status = result
     if args.json:
-        from rimless_ros.cli import print_json
+        from rimless_ros.cli.main import print_json
         print_json({'steps': args.steps, 'status': status.get('status', 'walking'),
                     'reason': status.get('reason', ''), 'segments': segments})
     else:
@@ -175,9 +175,9 @@ def _start_children(args: argparse.Namespace, max_steps: int) -> List[Child]:
     children = []
     try:
         children.append(Child('rimless_simulator', node_command(
-            'rimless_simulator', 'rimless_ros.simulator_node') + ros_param_args(sim_params)))
+            'rimless_simulator', 'rimless_ros.ros.simulator_node') + ros_param_args(sim_params)))
         children.append(Child('rimless_analyzer', node_command(
-            'rimless_analyzer', 'rimless_ros.analyzer_node') + ros_param_args(ana_params)))
+            'rimless_analyzer', 'rimless_ros.ros.analyzer_node') + ros_param_args(ana_params)))
     except OSError as exc:
         stop_all(children)
         raise DemoError(f'cannot start the nodes: {exc}') from None
@@ -394,7 +394,7 @@ def _measured(seg: Dict[str, Any], keys: Sequence[str]) -> Optional[float]:
 
 def format_segments(segments: Sequence[Dict[str, Any]]) -> str:
     """Return the theory-vs-measured table, one block per parameter segment."""
-    from rimless_ros.cli import format_table
+    from rimless_ros.cli.main import format_table
     blocks = []
     for seg in segments:
         rows = []

@@ -42,8 +42,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from rimless_ros import stance as flow
-from rimless_ros.params import check_model, ParameterError, WheelParams
+from rimless_ros.core import flows as flow
+from rimless_ros.core.params import check_model, ParameterError, WheelParams
 
 WALKING = 'walking'
 AT_REST = 'at_rest'
@@ -330,7 +330,7 @@ def default_theta_dot0(params: WheelParams, model: str) -> float:
     1.5 x the rate that just passes mid-stance when theta^+ < 0, else 0.5
     omega (the wheel falls forward anyway).
     """
-    from rimless_ros import theory
+    from rimless_ros.core import theory
     omega = params.omega
     eq = theory.theta_dot_plus_eq(params, model)
     if eq is not None:

@@ -4,8 +4,8 @@ ROS 2 analyzer node (``rimless_analyzer``, default node name ``analyzer``): thin
 Subscribes ``/joint_states``, ``/rimless/impact`` (reliable, transient_local,
 depth 1000: a late or restarted analyzer gets the recent impacts) and
 ``/rimless/status`` (transient_local); runs them through
-:class:`rimless_ros.pipeline.AnalysisPipeline` (all physics lives in
-:mod:`rimless_ros.analysis`) and publishes std_msgs/Float64 on
+:class:`rimless_ros.core.pipeline.AnalysisPipeline` (all physics lives in
+:mod:`rimless_ros.core.step_analysis`) and publishes std_msgs/Float64 on
 ``/rimless/analysis/``:
 
 * per impact: ``step_period`` [s], ``step_error_minus``/``step_error_plus``
@@ -54,10 +54,10 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from rimless_ros import ros_messages as rm
-from rimless_ros.analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
-from rimless_ros.pipeline import AnalysisPipeline
-from rimless_ros.ros_params import ParamSpec
+from rimless_ros.core.pipeline import AnalysisPipeline
+from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
+from rimless_ros.ros import wire as rm
+from rimless_ros.ros.parameters import ParamSpec
 
 NODE_NAME = 'analyzer'
 STANCE, WHEEL = rm.JOINT_NAMES
@@ -133,7 +133,7 @@ def summary_values(analysis: ImpactAnalysis, rel_floor: float,
 
 def make_sink(mode: str, path: str, url: str, warn: Any) -> Any:
     """
-    Return a ``rimless_ros.rerun_log.RerunLogger`` for ``mode``, or None.
+    Return a ``rimless_ros.visualization.rerun_logger.RerunLogger`` for ``mode``, or None.
 
     None for 'off', and (with a warning) if the module is not importable or
     the logger cannot be started: the analysis runs without it.  An invalid
@@ -142,9 +142,10 @@ def make_sink(mode: str, path: str, url: str, warn: Any) -> Any:
     if mode == 'off':
         return None
     try:
-        from rimless_ros.rerun_log import RerunLogger
+        from rimless_ros.visualization.rerun_logger import RerunLogger
     except ImportError as exc:
-        warn(f'rerun={mode} requested but rimless_ros.rerun_log is not importable '
+        warn(f'rerun={mode} requested but rimless_ros.visualization.rerun_logger '
+             'is not importable '
              f'({exc}); running without Rerun logging')
         return None
     try:

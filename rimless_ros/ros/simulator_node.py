@@ -1,7 +1,7 @@
 """
 ROS 2 node ``simulator``: publishes the exact hybrid simulation live.
 
-Thin glue over :class:`rimless_ros.model.HybridSimulator` (no physics here):
+Thin glue over :class:`rimless_ros.core.hybrid.HybridSimulator` (no physics here):
 
 * real time (real_time_factor > 0): sim time is read off a wall-clock anchor,
   t = sim_anchor + (steady_now - wall_anchor) * real_time_factor, re-anchored
@@ -21,7 +21,7 @@ Thin glue over :class:`rimless_ros.model.HybridSimulator` (no physics here):
 * ``/rimless/status`` (latched) at start, on every status change, parameter
   change, reset and pause; ``/diagnostics`` at 1 Hz.
 
-Parameters and when changes take effect: :mod:`rimless_ros.ros_params` and
+Parameters and when changes take effect: :mod:`rimless_ros.ros.parameters` and
 ``docs/ros.md``.  Services: ``~/reset`` (std_srvs/Trigger), ``~/pause``
 (std_srvs/SetBool).  The node is the clock source: its timers use the steady
 clock whatever ``use_sim_time`` says.
@@ -36,10 +36,10 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from rimless_ros import ros_messages as wire
-from rimless_ros import ros_params
-from rimless_ros.model import HybridSimulator
-from rimless_ros.params import ParameterError
+from rimless_ros.core.hybrid import HybridSimulator
+from rimless_ros.core.params import ParameterError
+from rimless_ros.ros import parameters as ros_params
+from rimless_ros.ros import wire
 
 TICK_PERIOD = 0.001
 """Timer period [s wall] used when samples are due faster than 1 kHz or at rtf 0."""

@@ -12,11 +12,11 @@ Record the rimless topics to a rosbag2 (MCAP) bag, and analyze a bag offline.
     Reads a bag (a rosbag2 directory in MCAP or sqlite3 storage, or a bare
     ``.mcap`` / ``.db3`` file; recorded by us or by ``ros2 bag record``) in
     log-time order, decodes it with the bag's own message definitions and
-    :mod:`rimless_ros.ros_messages`, and feeds the same
-    :class:`rimless_ros.pipeline.AnalysisPipeline` the live analyzer uses,
-    with a :class:`rimless_ros.rerun_log.RerunLogger` as sink.
+    :mod:`rimless_ros.ros.wire`, and feeds the same
+    :class:`rimless_ros.core.pipeline.AnalysisPipeline` the live analyzer uses,
+    with a :class:`rimless_ros.visualization.rerun_logger.RerunLogger` as sink.
 
-The physics lives in :mod:`rimless_ros.analysis` / :mod:`rimless_ros.pipeline`;
+The physics lives in :mod:`rimless_ros.core.step_analysis` / :mod:`rimless_ros.core.pipeline`;
 this module is glue: bag I/O, the recorder node and the command line.  See
 ``docs/bags.md`` for the layout, the JSON keys and how bad bags are handled.
 """
@@ -33,8 +33,8 @@ import sys
 import time
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
-from rimless_ros import ros_messages as wire
-from rimless_ros.cli import finite_float, positive_int, UsageError
+from rimless_ros.cli.main import finite_float, positive_int, UsageError
+from rimless_ros.ros import wire
 
 MSG_JOINT_STATE = 'sensor_msgs/msg/JointState'
 MSG_CLOCK = 'rosgraph_msgs/msg/Clock'
@@ -621,9 +621,9 @@ def _plain(value: Any) -> Any:
 
 
 def make_pipeline(sink: Any) -> Any:
-    """Return ``rimless_ros.pipeline.AnalysisPipeline(sink=sink)`` (BagError if missing)."""
+    """Return ``rimless_ros.core.pipeline.AnalysisPipeline(sink=sink)`` (BagError if missing)."""
     try:
-        module = importlib.import_module('rimless_ros.pipeline')
+        module = importlib.import_module('rimless_ros.core.pipeline')
         cls = getattr(module, 'AnalysisPipeline')
     except (ImportError, AttributeError) as exc:
         raise BagError(f'the analysis pipeline is not available ({_reason(exc)})') from None
@@ -779,7 +779,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if not rrd.parent.is_dir():
         raise UsageError(f'--rrd {args.rrd!r}: directory {str(rrd.parent)!r} does not exist')
     try:
-        rerun_log = importlib.import_module('rimless_ros.rerun_log')
+        rerun_log = importlib.import_module('rimless_ros.visualization.rerun_logger')
     except ImportError as exc:
         raise BagError(f'Rerun logging is not available ({_reason(exc)})') from None
     try:
@@ -810,7 +810,7 @@ def run_replay(args: argparse.Namespace) -> int:
     for warning in result.warnings:
         sys.stderr.write(f'rimless replay: warning: {warning}\n')
     if args.json:
-        from rimless_ros.cli import print_json
+        from rimless_ros.cli.main import print_json
         print_json(result.summary())
     else:
         print(f'replayed {args.bag}: {result.impacts} impacts '

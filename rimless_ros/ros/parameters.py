@@ -5,8 +5,8 @@ ROS parameters of the simulator node: one table, descriptors and validation glue
 types, units, ranges and defaults of the ``simulator`` node's parameters;
 the node declares exactly these, ``docs/ros.md`` documents them and
 ``test/test_launch_file.py`` checks the launch file and config against them.
-The physics checks themselves live in :mod:`rimless_ros.params` and
-:mod:`rimless_ros.model` (``WheelParams``, ``check_model``,
+The physics checks themselves live in :mod:`rimless_ros.core.params` and
+:mod:`rimless_ros.core.hybrid` (``WheelParams``, ``check_model``,
 ``check_theta_dot0``); this module only maps ROS parameter values onto them.
 
 When a change takes effect (``ParamSpec.takes_effect``):
@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import math
 from typing import Any, Dict, Mapping, Optional, Tuple
 
-from rimless_ros.model import check_theta_dot0, default_theta_dot0
-from rimless_ros.params import (check_finite, check_model, MODELS, ParameterError,
-                                phi_limit, WheelParams)
+from rimless_ros.core.hybrid import check_theta_dot0, default_theta_dot0
+from rimless_ros.core.params import (check_finite, check_model, MODELS, ParameterError,
+                                     phi_limit, WheelParams)
 
 DEFAULT_ALPHA = math.pi / 6.0
 DEFAULT_PHI = 0.1
@@ -162,7 +162,7 @@ def validate(values: Mapping[str, Any]) -> Dict[str, Any]:
     Raises :class:`ParameterError` whose message names the first bad
     parameter, its value and its valid range.  Checks the wheel parameters
     alone and in combination (alpha with phi) through
-    :class:`rimless_ros.params.WheelParams`.
+    :class:`rimless_ros.core.params.WheelParams`.
     """
     out = dict(values)
     for name in ('alpha', 'phi', 'mass', 'leg_length', 'gravity', 'theta_dot0',

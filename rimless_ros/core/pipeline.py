@@ -2,9 +2,9 @@
 The analysis pipeline shared by the analyzer node and the offline bag replay.
 
 Pure (no ROS): the node's callbacks and the bag reader feed decoded messages
-(:mod:`rimless_ros.ros_messages`) into one :class:`AnalysisPipeline`, so both
+(:mod:`rimless_ros.ros.wire`) into one :class:`AnalysisPipeline`, so both
 produce identical results.  An optional ``sink`` (duck-typed, e.g.
-``rimless_ros.rerun_log.RerunLogger``) receives everything for logging:
+``rimless_ros.visualization.rerun_logger.RerunLogger``) receives everything for logging:
 ``log_joint_states(t, theta, wheel_rotation, theta_dot, energies)``,
 ``log_impact(record, analysis)``, ``log_status(t, status_dict)``,
 ``log_event(t, text, level='INFO')`` and ``close()``.
@@ -29,8 +29,9 @@ from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
-from rimless_ros.analysis import ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR, StepAnalyzer
-from rimless_ros.params import WheelParams
+from rimless_ros.core.params import WheelParams
+from rimless_ros.core.step_analysis import (ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR,
+                                           StepAnalyzer)
 
 LogFn = Callable[[str, str], None]
 """``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""
@@ -56,7 +57,7 @@ class AnalysisPipeline:
     sink:
         Logger with the methods listed in the module docstring, or None.
     abs_floor, rel_floor:
-        Noise floors of :class:`rimless_ros.analysis.StepAnalyzer`.
+        Noise floors of :class:`rimless_ros.core.step_analysis.StepAnalyzer`.
     log:
         ``log(level, text)`` for the pipeline's own messages (bad records,
         a failing sink); default: discard.
@@ -128,7 +129,7 @@ class AnalysisPipeline:
     def on_joint_state(self, t: Any, theta: Any, wheel_rotation: Any,
                        theta_dot: Any) -> Optional[Dict[str, Any]]:
         """
-        Return the energies (:func:`rimless_ros.analysis.energies`) of joint-state samples.
+        Return the energies (:func:`~rimless_ros.core.step_analysis.energies`) of the samples.
 
         Scalars or equal-length arrays (sim time t [s], theta [rad], wheel
         rotation [rad], theta_dot [rad/s]).  Returns None if no parameters are
@@ -240,5 +241,5 @@ class AnalysisPipeline:
         self._sink_call('log_status', t, dict(status))
 
     def summaries(self) -> List[Dict[str, Any]]:
-        """Return :meth:`rimless_ros.analysis.StepAnalyzer.segment_summaries`."""
+        """Return :meth:`rimless_ros.core.step_analysis.StepAnalyzer.segment_summaries`."""
         return self.analyzer.segment_summaries()

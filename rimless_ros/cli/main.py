@@ -7,10 +7,11 @@ Subcommands::
     rimless simulate --alpha A --phi P --steps N [--model nonlinear|linear]
                      [--theta-dot0 V] [--json]
     rimless sweep    --out FILE.csv|FILE.npz [grid options] [--json]
-    rimless demo     ...   (ROS 2: simulator + analyzer, see rimless_ros.demo)
-    rimless figures  ...   (the paper's figures in Rerun, see rimless_ros.figures)
-    rimless record   ...   (rosbag2/MCAP recording, see rimless_ros.bag)
-    rimless replay   ...   (offline analysis of a bag into Rerun, see rimless_ros.bag)
+    rimless demo     ...   (ROS 2: simulator + analyzer, see rimless_ros.cli.demo)
+    rimless figures  ...   (the paper's figures in Rerun,
+                            see rimless_ros.visualization.paper_recording)
+    rimless record   ...   (rosbag2/MCAP recording, see rimless_ros.cli.bags)
+    rimless replay   ...   (offline analysis of a bag into Rerun, see rimless_ros.cli.bags)
 
 Bad arguments exit with status 2 and a one-line message on stderr; no
 traceback is ever shown.  JSON output has the documented keys (README) and
@@ -27,7 +28,7 @@ import os
 import sys
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from rimless_ros.params import MODELS, ParameterError, WheelParams
+from rimless_ros.core.params import MODELS, ParameterError, WheelParams
 
 
 class UsageError(Exception):
@@ -155,7 +156,7 @@ THEORY_ROWS = [
 
 def cmd_theory(args: argparse.Namespace) -> int:
     """``rimless theory``: every closed form for one (alpha, phi)."""
-    from rimless_ros import theory
+    from rimless_ros.core import theory
     params = params_from_args(args)
     result = theory.summary(params)
     if args.json:
@@ -175,7 +176,7 @@ def cmd_theory(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``rimless simulate``: the exact hybrid simulation for N impacts."""
-    from rimless_ros import model
+    from rimless_ros.core import hybrid as model
     params = params_from_args(args)
     result = model.simulate(params, args.model, args.steps, args.theta_dot0)
     impacts = [i.as_dict() for i in result.impacts]
@@ -230,7 +231,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``rimless sweep``: maps of T*, the nonlinear period and gait existence."""
     import numpy as np
 
-    from rimless_ros import theory
+    from rimless_ros.core import theory
     for alpha in (args.alpha_min, args.alpha_max):
         WheelParams(alpha=alpha, phi=0.0, mass=args.mass, leg_length=args.leg_length,
                     gravity=args.gravity)
@@ -324,13 +325,13 @@ def _write_sweep_csv(path: str, alpha: Any, phi: Any, maps: Dict[str, Any]) -> N
 # Subcommands that live in their own modules, imported lazily:
 # name -> (module, configure_parser(parser) attribute, run(args) -> int attribute, help).
 EXTERNAL_COMMANDS = {
-    'demo': ('rimless_ros.demo', 'configure_parser', 'run',
+    'demo': ('rimless_ros.cli.demo', 'configure_parser', 'run',
              'run both ROS 2 nodes and show theory next to measurement'),
-    'figures': ('rimless_ros.figures', 'configure_parser', 'run',
+    'figures': ('rimless_ros.visualization.paper_recording', 'configure_parser', 'run',
                 "the paper's figures as a Rerun recording"),
-    'record': ('rimless_ros.bag', 'configure_record_parser', 'run_record',
+    'record': ('rimless_ros.cli.bags', 'configure_record_parser', 'run_record',
                'record the simulator topics to a rosbag2 (MCAP) bag'),
-    'replay': ('rimless_ros.bag', 'configure_replay_parser', 'run_replay',
+    'replay': ('rimless_ros.cli.bags', 'configure_replay_parser', 'run_replay',
                'analyze a recorded bag offline into a Rerun recording'),
 }
 

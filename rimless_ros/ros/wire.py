@@ -20,8 +20,8 @@ import math
 import random
 from typing import Any, Dict, Optional, Sequence, Tuple
 
-from rimless_ros.model import BACKWARD, FORWARD, Impact
-from rimless_ros.params import WheelParams
+from rimless_ros.core.hybrid import BACKWARD, FORWARD, Impact
+from rimless_ros.core.params import WheelParams
 
 JOINT_NAMES = ('stance_leg', 'wheel')
 """``/joint_states`` names: stance-leg angle theta and accumulated wheel rotation."""

@@ -36,8 +36,8 @@ import math
 from typing import Dict, Optional
 
 import numpy as np
-from rimless_ros.params import check_model, WheelParams
-from rimless_ros.stance import LINEAR, NONLINEAR
+from rimless_ros.core.flows import LINEAR, NONLINEAR
+from rimless_ros.core.params import check_model, WheelParams
 from scipy.linalg import expm
 from scipy.special import elliprf
 

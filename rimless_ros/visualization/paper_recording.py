@@ -5,7 +5,7 @@ Figures of Asano's paper, nonlinear and linearized model next to each
 other, for the paper's example phi = 0.10 rad:
 
 * Fig. 2 (``/fig2``): CoM paths (x_c, z_c) = (l sin(theta), l cos(theta)) and
-  (x_bar_c, z_bar_c) of sec. III-C (:func:`rimless_ros.theory.com_path`);
+  (x_bar_c, z_bar_c) of sec. III-C (:func:`rimless_ros.core.theory.com_path`);
 * Fig. 3 (``/fig3``): steady gaits in the phase plane (theta, theta_dot);
 * Fig. 4 (``/fig4/{linear,nonlinear}``): E(x) (eq. 3.03) over time, from the
   impact posture with a high angular velocity: flat in stance, jumping at
@@ -18,7 +18,7 @@ other, for the paper's example phi = 0.10 rad:
 * Fig. 7 (``/fig7``): the same as a 2D map with a colour bar;
 * new (``/forming``): the forming condition of walking, phi_min(alpha) <
   phi < phi_max(alpha) (nonlinear phi_min and the lift-off bound phi_max of
-  :mod:`rimless_ros.theory`), with the exact nonlinear steady period on it.
+  :mod:`rimless_ros.core.theory`), with the exact nonlinear steady period on it.
 
 alpha is not stated in the paper.  The default alpha = pi/6 (a 12-spoke
 wheel) is consistent with its text: both models walk at phi = 0.10
@@ -29,9 +29,9 @@ and T* = 0.296 s matches "less than 1.5 s" of sec. VI.
 
 Plots that Rerun's time-series view cannot draw (x-y curves, a log axis in
 Fig. 5) are 2D views with drawn axes, ticks and labels.  Trajectories come
-from the exact hybrid model (:func:`rimless_ros.model.simulate` and
+from the exact hybrid model (:func:`rimless_ros.core.hybrid.simulate` and
 ``SimulationResult.sample``); maps from the vectorized
-:func:`rimless_ros.theory.sweep`.  ``--png DIR`` writes one screenshot per
+:func:`rimless_ros.core.theory.sweep`.  ``--png DIR`` writes one screenshot per
 figure (and ``all.png``) with the bundled viewer in headless mode, run under
 ``unshare -n`` (no network) and bound to 127.0.0.1.
 """
@@ -51,11 +51,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rimless_ros import model as hybrid
-from rimless_ros import theory
-from rimless_ros.params import ParameterError, WheelParams
-from rimless_ros.rerun_log import (BLUE, check_rrd_path, DARK, GREY, ORANGE,
-                                   RecordingPathError, RED, save_recording, VIOLET)
+from rimless_ros.core import hybrid
+from rimless_ros.core import theory
+from rimless_ros.core.params import ParameterError, WheelParams
+from rimless_ros.visualization.rerun_logger import (BLUE, check_rrd_path, DARK, GREY,
+                                                    ORANGE, RecordingPathError, RED,
+                                                    save_recording, VIOLET)
 
 T_AXIS_SCALE = 0.35
 """Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""
@@ -244,7 +245,7 @@ def fast_start(params: WheelParams, model: str, steps: int, rate: float = 500.0)
     """
     Return the walk from the impact posture with a high angular velocity (Figs. 4-5).
 
-    theta_dot0 = :func:`rimless_ros.model.default_theta_dot0` (up to 1.5x the
+    theta_dot0 = :func:`rimless_ros.core.hybrid.default_theta_dot0` (up to 1.5x the
     steady rate while the leg stays on the ground).  Keys: ``result``
     (SimulationResult), ``samples`` (time, theta, theta_dot, stance),
     ``error_minus``/``error_plus`` (Delta theta_dot^-/+ per step).
@@ -265,7 +266,7 @@ def t_star_surface(alpha_n: int, phi_n: int, omega: float) -> Dict[str, np.ndarr
     The domain is not a rectangle in (alpha, phi): each alpha column runs
     from phi_min(alpha) + EPSILON to 1 with points packed towards phi_min
     (quadratic spacing), where T* rises steeply.  Evaluated in one call of
-    :func:`rimless_ros.theory.step_period_linear_raw` (vectorized).
+    :func:`rimless_ros.core.theory.step_period_linear_raw` (vectorized).
     """
     alpha = np.linspace(0.02, math.pi / 2.0 - 0.01, alpha_n)
     phi_lo = theory.phi_min_raw(alpha, 'linear') + EPSILON
@@ -646,7 +647,7 @@ def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Add the ``rimless figures`` options."""
-    from rimless_ros.cli import finite_float, positive_int
+    from rimless_ros.cli.main import finite_float, positive_int
     parser.add_argument('--rrd', required=True, help='output .rrd recording')
     parser.add_argument('--png', default=None, metavar='DIR',
                         help='also write one headless screenshot per figure into DIR')
@@ -664,7 +665,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
-    from rimless_ros.cli import UsageError
+    from rimless_ros.cli.main import UsageError
     params = WheelParams(alpha=args.alpha, phi=args.phi)
     for model_name in ('linear', 'nonlinear'):
         if not theory.walks(params, model_name):
