@@ -32,6 +32,7 @@ import sys
 import time
 
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
 DURATION = 8.0
@@ -198,13 +199,13 @@ def measure_pipeline_max(b, duration, burst):
             for s in msg.status:
                 if s.name == COUNTERS:
                     got['counters'].append({kv.key: kv.value for kv in s.values})
-        sub = b.node.create_subscription(DiagnosticArray, wire.TOPIC_DIAGNOSTICS, on_diag, 10)
+        sub = b.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name, on_diag, 10)
         from rimless_ros.ros.simulator_node import qos_profiles
-        st = b.node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
+        st = b.node.create_subscription(DiagnosticStatus, topics.STATUS.name,
                                         lambda m: got.__setitem__('status', wire.parse_status(m)),
                                         qos_profiles()['status'])
         b.spin_until(lambda: got['counters'] and st.get_publisher_count() >= 1
-                     and b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1,
+                     and b.node.count_subscribers(topics.JOINT_STATES.name) >= 1,
                      TIMEOUT, 'pipeline')
         pause = b.node.create_client(SetBool, '/simulator/pause')
         summary = b.node.create_client(Trigger, '/analyzer/summary')
@@ -298,8 +299,8 @@ def measure_real_time(b, duration):
             b.call(pause, SetBool.Request(data=False))
             c0.update({p.name: (cpu_seconds(p.pid), time.monotonic()) for p in (sim, ana)})
         lags, wall = collect_lags(
-            b, wire.TOPIC_JOINT_STATES, duration,
-            lambda: b.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 2, start)
+            b, topics.JOINT_STATES.name, duration,
+            lambda: b.node.count_subscribers(topics.JOINT_STATES.name) >= 2, start)
         out = lag_statistics(lags, wall)
         out['cpu'] = {p.name: (cpu_seconds(p.pid) - c0[p.name][0])
                       / (time.monotonic() - c0[p.name][1]) for p in (sim, ana)}

@@ -19,6 +19,7 @@ import pytest
 from rimless_ros.core import hybrid as model
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 
 import ros_helpers  # noqa: I100 - test/ helper module (on sys.path via rootdir conftest)
@@ -57,17 +58,17 @@ class Harness:
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.impact_pub = node.create_publisher(JointState, rm.TOPIC_IMPACT, latched)
-        self.status_pub = node.create_publisher(DiagnosticStatus, rm.TOPIC_STATUS, status_qos)
-        self.joint_pub = node.create_publisher(JointState, rm.TOPIC_JOINT_STATES, 10)
-        self.clock_pub = node.create_publisher(Clock, rm.TOPIC_CLOCK, 10)
+        self.impact_pub = node.create_publisher(JointState, topics.IMPACT.name, latched)
+        self.status_pub = node.create_publisher(DiagnosticStatus, topics.STATUS.name, status_qos)
+        self.joint_pub = node.create_publisher(JointState, topics.JOINT_STATES.name, 10)
+        self.clock_pub = node.create_publisher(Clock, topics.CLOCK.name, 10)
         self.Clock = Clock
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.values = {}
         for name in ('r_bar', 'q_bar', 'eigenvalue', 'step_period', 'step_error_minus',
                      'step_error_plus', 'energy_linearized', 'energy_kinetic'):
-            self.values[name] = self.tn.collect(Float64, rm.ANALYSIS_PREFIX + name, reliable)
-        self.summaries = self.tn.collect(DiagnosticStatus, rm.ANALYSIS_PREFIX + 'summary',
+            self.values[name] = self.tn.collect(Float64, topics.ANALYSIS_PREFIX + name, reliable)
+        self.summaries = self.tn.collect(DiagnosticStatus, topics.ANALYSIS_PREFIX + 'summary',
                                          reliable)
 
     def close(self):
@@ -83,9 +84,9 @@ class Harness:
         node = self.tn.node
 
         def matched():
-            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(rm.TOPIC_IMPACT)}
+            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(topics.IMPACT.name)}
             pubs = {i.node_name for t in ('summary', 'r_bar', 'energy_kinetic')
-                    for i in node.get_publishers_info_by_topic(rm.ANALYSIS_PREFIX + t)}
+                    for i in node.get_publishers_info_by_topic(topics.ANALYSIS_PREFIX + t)}
             return node_name in subs and node_name in pubs
         self.tn.spin_until(matched, TIMEOUT, f'{node_name} to match our topics')
 
@@ -202,7 +203,7 @@ def joint_state_counters(harness, node_name):
     from diagnostic_msgs.msg import DiagnosticArray
     got = []
     sub = harness.tn.node.create_subscription(
-        DiagnosticArray, rm.TOPIC_DIAGNOSTICS,
+        DiagnosticArray, topics.DIAGNOSTICS.name,
         lambda m: got.extend(kv(s) for s in m.status
                              if s.name == 'rimless analyzer joint states'), 10)
     try:

@@ -35,6 +35,7 @@ import pytest
 from rimless_ros.cli import bags as rbag
 from rimless_ros.core import hybrid as model
 from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
 EPOCH_NS = 1_765_500_000_000_000_000
@@ -60,9 +61,9 @@ class _Msgs:
         types = rbag.default_typestore().types
         self.Time = types['builtin_interfaces/msg/Time']
         self.Header = types['std_msgs/msg/Header']
-        self.JointState = types[rbag.MSG_JOINT_STATE]
-        self.Clock = types[rbag.MSG_CLOCK]
-        self.Status = types[rbag.MSG_DIAGNOSTIC_STATUS]
+        self.JointState = types[topics.MSG_JOINT_STATE]
+        self.Clock = types[topics.MSG_CLOCK]
+        self.Status = types[topics.MSG_DIAGNOSTIC_STATUS]
         self.KeyValue = types['diagnostic_msgs/msg/KeyValue']
 
     def header(self, t: float) -> Any:
@@ -98,7 +99,7 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
     result = model.simulate(params, model_name, steps)
     samples = result.sample(rate)
     out: List[Tuple[float, int, str, Any]] = [
-        (0.0, 0, wire.TOPIC_STATUS, status(0.0, 'walking', 0))]
+        (0.0, 0, topics.STATUS.name, status(0.0, 'walking', 0))]
     for t, th, v, k in zip(samples['time'], samples['theta'], samples['theta_dot'],
                            samples['stance']):
         wheel = float(th) + result.stances[int(k)].wheel_offset
@@ -106,9 +107,9 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
                          position=np.array([th, wheel], dtype=float),
                          velocity=np.array([v, v], dtype=float),
                          effort=np.array([], dtype=float))
-        out.append((float(t), 1, wire.TOPIC_JOINT_STATES, msg))
+        out.append((float(t), 1, topics.JOINT_STATES.name, msg))
         sec, nsec = wire.seconds_to_stamp_fields(float(t))
-        out.append((float(t), 2, wire.TOPIC_CLOCK, Clock(clock=msgs.Time(sec=sec, nanosec=nsec))))
+        out.append((float(t), 2, topics.CLOCK.name, Clock(clock=msgs.Time(sec=sec, nanosec=nsec))))
     for impact in result.impacts:
         record = wire.ImpactRecord(impact=impact, mass=params.mass,
                                    leg_length=params.leg_length, gravity=params.gravity,
@@ -117,9 +118,9 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
                          position=np.array(wire.impact_values(record), dtype=float),
                          velocity=np.array([], dtype=float), effort=np.array([], dtype=float))
         # Samples at exactly the impact instant belong to the stance that ends.
-        out.append((impact.time, 3, wire.TOPIC_IMPACT, msg))
+        out.append((impact.time, 3, topics.IMPACT.name, msg))
     t_end = result.impacts[-1].time if result.impacts else 0.0
-    out.append((max(t_end, float(samples['time'][-1])), 4, wire.TOPIC_STATUS,
+    out.append((max(t_end, float(samples['time'][-1])), 4, topics.STATUS.name,
                 status(t_end, 'walking', len(result.impacts))))
     out.sort(key=lambda e: (e[0], e[1]))
     return out
@@ -129,8 +130,8 @@ def write_bag(path: Path, messages: List[Tuple[float, int, str, Any]]) -> None:
     """Write ``messages`` to a rosbag2 MCAP bag with the simulator's offered QoS."""
     writer = rbag.BagWriter(str(path))
     ts = writer.typestore
-    for topic in (wire.TOPIC_JOINT_STATES, wire.TOPIC_CLOCK, wire.TOPIC_IMPACT,
-                  wire.TOPIC_STATUS):
+    for topic in (topics.JOINT_STATES.name, topics.CLOCK.name, topics.IMPACT.name,
+                  topics.STATUS.name):
         writer.add_topic(topic, rbag.TOPIC_SPECS[topic].msgtype)
     for t, _, topic, msg in messages:
         data = ts.serialize_cdr(msg, rbag.TOPIC_SPECS[topic].msgtype)
@@ -144,11 +145,11 @@ def feed_direct(messages: List[Tuple[float, int, str, Any]]) -> Any:
     pipeline = AnalysisPipeline()
     analyses = []
     for _, _, topic, msg in messages:
-        if topic == wire.TOPIC_JOINT_STATES:
+        if topic == topics.JOINT_STATES.name:
             pipeline.on_joint_state(*wire.parse_joint_state(msg))
-        elif topic == wire.TOPIC_IMPACT:
+        elif topic == topics.IMPACT.name:
             analyses.append(pipeline.on_impact(wire.parse_impact(msg)))
-        elif topic == wire.TOPIC_STATUS:
+        elif topic == topics.STATUS.name:
             pipeline.on_status(wire.parse_status(msg))
     return pipeline, analyses
 
@@ -188,9 +189,9 @@ def test_synthetic_bag_reads_with_rosbags(synthetic: Dict[str, Any]) -> None:
         types = {c.topic: c.msgtype for c in reader.connections}
         assert types == {t: rbag.TOPIC_SPECS[t].msgtype for t in expected}
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
-        assert qos[wire.TOPIC_IMPACT][0].durability == QosDurability.TRANSIENT_LOCAL
-        assert qos[wire.TOPIC_IMPACT][0].depth == 1000
-        assert qos[wire.TOPIC_JOINT_STATES][0].durability == QosDurability.VOLATILE
+        assert qos[topics.IMPACT.name][0].durability == QosDurability.TRANSIENT_LOCAL
+        assert qos[topics.IMPACT.name][0].depth == 1000
+        assert qos[topics.JOINT_STATES.name][0].durability == QosDurability.VOLATILE
         counts: Dict[str, int] = {}
         last = -1
         for conn, stamp, raw in reader.messages():
@@ -255,7 +256,7 @@ def test_replay_step_gaps_are_the_analyzers_missing_steps(tmp_path: Path) -> Non
     params = WheelParams(alpha=ALPHA, phi=PHI)
     drop = {10, 20, 21, 22}
     messages = [m for m in sim_messages(params, steps=30, rate=200.0)
-                if m[2] != wire.TOPIC_IMPACT or int(wire.values_of(m[3])['step']) not in drop]
+                if m[2] != topics.IMPACT.name or int(wire.values_of(m[3])['step']) not in drop]
     write_bag(tmp_path / 'gappy', messages)
     pipeline, direct = feed_direct(messages)
     result = rbag.replay_bag(str(tmp_path / 'gappy'))
@@ -291,7 +292,7 @@ def live_messages(params: WheelParams, new_params: WheelParams, change_step: int
               'model': 'nonlinear', 'theta_dot0': sim.stance.theta_dot0, 'paused': False,
               'run_id': run_id}
     status = msgs.status('walking', values)
-    out: List[Tuple[float, int, str, Any]] = [(0.0, 0, wire.TOPIC_STATUS, status)]
+    out: List[Tuple[float, int, str, Any]] = [(0.0, 0, topics.STATUS.name, status)]
     stances = []
     for n in range(1, steps + 1):
         stance = sim.stance
@@ -302,7 +303,7 @@ def live_messages(params: WheelParams, new_params: WheelParams, change_step: int
         theta, theta_dot = stance.sample(t)
         for ti, th, v in zip(t.tolist(), theta.tolist(), theta_dot.tolist()):
             msg = joint_state(wire.JOINT_NAMES, [th, th + stance.wheel_offset], [v, v], ti)
-            out.append((ti + delay, 1, wire.TOPIC_JOINT_STATES, msg))
+            out.append((ti + delay, 1, topics.JOINT_STATES.name, msg))
         if n == change_step:
             sim.request_params(new_params)
         impact = sim.step()
@@ -311,7 +312,7 @@ def live_messages(params: WheelParams, new_params: WheelParams, change_step: int
                                    gravity=ended.gravity, model='nonlinear', run_id=run_id,
                                    mass_next=begun.mass, leg_length_next=begun.leg_length,
                                    gravity_next=begun.gravity)
-        out.append((impact.time, 3, wire.TOPIC_IMPACT,
+        out.append((impact.time, 3, topics.IMPACT.name,
                     joint_state(wire.IMPACT_FIELDS, wire.impact_values(record), [],
                                 impact.time)))
     out.sort(key=lambda e: (e[0], e[1]))
@@ -334,7 +335,7 @@ def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
                                       delay=3.5 / rate)
     write_bag(tmp_path / 'live', messages)
     impact_times = [s.t_end for s in stances]
-    late = [m for m in messages if m[2] == wire.TOPIC_JOINT_STATES
+    late = [m for m in messages if m[2] == topics.JOINT_STATES.name
             and any(m[3].header.stamp.sec + 1e-9 * m[3].header.stamp.nanosec < ti <= m[0]
                     for ti in impact_times)]
     assert len(late) >= 2 * len(stances)  # several samples of every stance arrive late
@@ -356,7 +357,7 @@ def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
     for got, want in zip(result.analyses, direct):
         assert _same(got.as_dict(), want.as_dict()), (got, want)
     assert _same(result.segment_summaries, pipeline.summaries())
-    assert len(recording.samples) == sum(m[2] == wire.TOPIC_JOINT_STATES for m in messages)
+    assert len(recording.samples) == sum(m[2] == topics.JOINT_STATES.name for m in messages)
     for k, stance in enumerate(stances):
         p = stance.params
         assert p == (params if k < 4 else changed)
@@ -394,8 +395,8 @@ def test_replay_cli_json_and_rrd(synthetic: Dict[str, Any], tmp_path: Path) -> N
                 'last_step', 'step_gaps', 'final', 'segment_summaries', 'topics_in_bag',
                 'warnings'):
         assert key in summary, key
-    n_js = sum(1 for m in synthetic['messages'] if m[2] == wire.TOPIC_JOINT_STATES)
-    assert summary['messages'][wire.TOPIC_JOINT_STATES] == n_js == summary['joint_states']
+    n_js = sum(1 for m in synthetic['messages'] if m[2] == topics.JOINT_STATES.name)
+    assert summary['messages'][topics.JOINT_STATES.name] == n_js == summary['joint_states']
     assert summary['impacts'] == 60 and summary['first_step'] == 1
     assert summary['last_step'] == 60 and summary['storage'] == 'mcap'
     verify = subprocess.run([_bin('rerun'), 'rrd', 'verify', str(rrd)],
@@ -437,11 +438,11 @@ def test_replay_rrd_equals_direct_logging(synthetic: Dict[str, Any], tmp_path: P
     sink = RerunLogger(mode='file', target=str(direct_rrd))
     pipeline = AnalysisPipeline(sink=sink)
     for _, _, topic, msg in synthetic['messages']:
-        if topic == wire.TOPIC_JOINT_STATES:
+        if topic == topics.JOINT_STATES.name:
             pipeline.on_joint_state(*wire.parse_joint_state(msg))
-        elif topic == wire.TOPIC_IMPACT:
+        elif topic == topics.IMPACT.name:
             pipeline.on_impact(wire.parse_impact(msg))
-        elif topic == wire.TOPIC_STATUS:
+        elif topic == topics.STATUS.name:
             pipeline.on_status(wire.parse_status(msg))
     sink.close()
     replay_rrd = tmp_path / 'replay.rrd'
@@ -532,7 +533,7 @@ def test_replay_without_needed_topics(tmp_path: Path) -> None:
             String(data=f'hello {k}'), 'std_msgs/msg/String')), EPOCH_NS + k)
     writer.close()
     proc = run_cli('replay', str(path), '--rrd', str(tmp_path / 'o.rrd'))
-    _assert_refused(proc, wire.TOPIC_IMPACT, '/chatter (std_msgs/msg/String)')
+    _assert_refused(proc, topics.IMPACT.name, '/chatter (std_msgs/msg/String)')
     assert not (tmp_path / 'o.rrd').exists()
 
 
@@ -628,7 +629,7 @@ def _check_recorded(bag: Path, steps: int) -> List[int]:
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == wire.TOPIC_IMPACT:
+            if conn.topic == topics.IMPACT.name:
                 impact_steps.append(wire.parse_impact(msg).impact.step)
     return impact_steps
 

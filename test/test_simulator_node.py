@@ -12,6 +12,7 @@ import pytest
 from rimless_ros.core import theory
 from rimless_ros.core.hybrid import default_theta_dot0, simulate
 from rimless_ros.core.params import WheelParams
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 from ros_helpers import (get_parameters, set_parameters, start_node, TestNode)
 
@@ -43,16 +44,16 @@ class Listener:
         self.status = []
         n = t.node
         self.subs = [
-            n.create_subscription(JointState, wire.TOPIC_IMPACT,
+            n.create_subscription(JointState, topics.IMPACT.name,
                                   lambda m: self.impacts.append(wire.parse_impact(m)),
                                   qos['impact']),
-            n.create_subscription(JointState, wire.TOPIC_JOINT_STATES,
+            n.create_subscription(JointState, topics.JOINT_STATES.name,
                                   lambda m: self.joint_states.append(wire.parse_joint_state(m)),
                                   qos['joint_states']),
-            n.create_subscription(Clock, wire.TOPIC_CLOCK,
+            n.create_subscription(Clock, topics.CLOCK.name,
                                   lambda m: self.clock.append(wire.stamp_to_seconds(m.clock)),
                                   qos['clock']),
-            n.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS,
+            n.create_subscription(DiagnosticStatus, topics.STATUS.name,
                                   lambda m: self.status.append(wire.parse_status(m)),
                                   qos['status']),
         ]
@@ -306,12 +307,12 @@ def test_analyzer_follows_atomic_change():
         lis = Listener(t)
         got = {k: [] for k in ('r_bar', 'q_bar', 'eigenvalue')}
         subs = [t.node.create_subscription(
-            Float64, wire.ANALYSIS_PREFIX + k, lambda m, k=k: got[k].append(m.data), 100)
+            Float64, topics.ANALYSIS_PREFIX + k, lambda m, k=k: got[k].append(m.data), 100)
             for k in got]
         lis.wait_connected()
         for sub in subs:
             t.wait_for_publishers(sub)
-        t.spin_until(lambda: t.node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1,
+        t.spin_until(lambda: t.node.count_subscribers(topics.JOINT_STATES.name) >= 1,
                      TIMEOUT, 'the analyzer on /joint_states')
         lis.resume()
         lis.wait_impacts(5)

@@ -34,17 +34,9 @@ import time
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from rimless_ros.cli.main import finite_float, positive_int, UsageError
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
-MSG_JOINT_STATE = 'sensor_msgs/msg/JointState'
-MSG_CLOCK = 'rosgraph_msgs/msg/Clock'
-MSG_DIAGNOSTIC_STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
-MSG_DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
-MSG_PARAMETER_EVENT = 'rcl_interfaces/msg/ParameterEvent'
-MSG_FLOAT64 = 'std_msgs/msg/Float64'
-
-TOPIC_PARAMETER_EVENTS = '/parameter_events'
-TOPIC_ANALYSIS_SUMMARY = wire.ANALYSIS_PREFIX + 'summary'
 
 BAG_VERSION = 8
 """rosbag2 metadata version written: 8 is read by Jazzy and by Kilted (9 only by Kilted)."""
@@ -55,29 +47,7 @@ recorder killed without a chance to finalize (SIGKILL, power loss) loses at most
 about this much data: replay reads the complete chunks of such a file."""
 
 
-@dataclass(frozen=True)
-class TopicSpec:
-    """
-    Expected type and offered QoS of a topic of the rimless graph (docs/interfaces.md).
-
-    ``depth`` and ``transient_local`` describe the publisher's profile; DDS
-    discovery does not carry history/depth, so these fill them in the bag's
-    ``offered_qos_profiles`` (what ``ros2 bag play`` re-offers).
-    """
-
-    msgtype: str
-    depth: int = 10
-    transient_local: bool = False
-
-
-TOPIC_SPECS: Dict[str, TopicSpec] = {
-    wire.TOPIC_JOINT_STATES: TopicSpec(MSG_JOINT_STATE, wire.JOINT_STATES_DEPTH),
-    wire.TOPIC_CLOCK: TopicSpec(MSG_CLOCK, 10),
-    wire.TOPIC_IMPACT: TopicSpec(MSG_JOINT_STATE, 1000, True),
-    wire.TOPIC_STATUS: TopicSpec(MSG_DIAGNOSTIC_STATUS, 1, True),
-    wire.TOPIC_DIAGNOSTICS: TopicSpec(MSG_DIAGNOSTIC_ARRAY, 10),
-    TOPIC_PARAMETER_EVENTS: TopicSpec(MSG_PARAMETER_EVENT, 1000),
-}
+TOPIC_SPECS = topics.BY_NAME
 """The simulator's topics, recorded by default (plus ``/rimless/analysis/*``)."""
 
 SUBSCRIPTION_DEPTH = 1000
@@ -137,7 +107,7 @@ def qos_to_rosbags(depth: int, reliable: bool, transient_local: bool,
 
 def spec_qos(topic: str) -> Any:
     """Return the contract's offered QoS of ``topic`` (reliable keep_last 10 if unknown)."""
-    spec = TOPIC_SPECS.get(topic, TopicSpec('', 10))
+    spec = TOPIC_SPECS.get(topic, topics.TopicSpec(topic, '', 10))
     return qos_to_rosbags(spec.depth, True, spec.transient_local)
 
 
@@ -546,10 +516,10 @@ def _reason(exc: BaseException) -> str:
 # replay
 # ---------------------------------------------------------------------------
 
-REPLAY_TOPICS = (wire.TOPIC_JOINT_STATES, wire.TOPIC_IMPACT, wire.TOPIC_STATUS)
+REPLAY_TOPICS = (topics.JOINT_STATES.name, topics.IMPACT.name, topics.STATUS.name)
 """Topics replay decodes and feeds to the pipeline."""
 
-REQUIRED_TOPIC = wire.TOPIC_IMPACT
+REQUIRED_TOPIC = topics.IMPACT.name
 """The analysis needs the impacts (the return map of sec. IV); joint states are optional."""
 
 
@@ -633,12 +603,12 @@ def make_pipeline(sink: Any) -> Any:
 def _require_impacts(path: str, contents: BagContents) -> None:
     """Raise :class:`BagError` unless the bag has a JointState ``/rimless/impact`` topic."""
     impact_type = contents.topics.get(REQUIRED_TOPIC, ('', 0))[0]
-    if REQUIRED_TOPIC in contents.topics and impact_type in ('', MSG_JOINT_STATE):
+    if REQUIRED_TOPIC in contents.topics and impact_type in ('', topics.MSG_JOINT_STATE):
         return
     listing = ', '.join(f'{t} ({ty})' for t, (ty, _) in sorted(contents.topics.items()))
     where = (f'the readable prefix of the truncated bag {path!r}' if contents.truncated
              else f'bag {path!r}')
-    raise BagError(f'{where} has no {REQUIRED_TOPIC} ({MSG_JOINT_STATE}) topic; '
+    raise BagError(f'{where} has no {REQUIRED_TOPIC} ({topics.MSG_JOINT_STATE}) topic; '
                    f'it holds: {listing or "no topics"}')
 
 
@@ -680,12 +650,12 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
             done += 1
             counts[item.topic] += 1
             try:
-                if item.topic == wire.TOPIC_JOINT_STATES:
+                if item.topic == topics.JOINT_STATES.name:
                     sample = wire.parse_joint_state(item.msg)
                     if sample is not None:
                         n_joint += 1
                         pipeline.on_joint_state(*sample)
-                elif item.topic == wire.TOPIC_IMPACT:
+                elif item.topic == topics.IMPACT.name:
                     record = wire.parse_impact(item.msg)
                     n_impacts += 1
                     step = record.impact.step
@@ -838,10 +808,10 @@ def configure_record_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--duration', type=finite_float, default=None, metavar='S',
                         help='stop after S seconds of wall-clock time')
     parser.add_argument('--steps', type=positive_int, default=None, metavar='N',
-                        help=f'stop after N messages on {wire.TOPIC_IMPACT}')
+                        help=f'stop after N messages on {topics.IMPACT.name}')
     parser.add_argument('--topics', nargs='+', type=_topic_name, default=None, metavar='T',
                         help='topics to record (default: the simulator topics '
-                             f'{", ".join(TOPIC_SPECS)} and {wire.ANALYSIS_PREFIX}*)')
+                             f'{", ".join(TOPIC_SPECS)} and {topics.ANALYSIS_PREFIX}*)')
     parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
 
 
@@ -880,7 +850,7 @@ class Recorder:
         """Return whether ``topic`` is to be recorded."""
         if self.explicit is not None:
             return topic in self.explicit
-        return topic in TOPIC_SPECS or topic.startswith(wire.ANALYSIS_PREFIX)
+        return topic in TOPIC_SPECS or topic.startswith(topics.ANALYSIS_PREFIX)
 
     def poll_graph(self) -> None:
         """Subscribe to wanted topics that appeared in the graph."""
@@ -951,7 +921,7 @@ class Recorder:
         if self.done:
             return
         self.bag.write(topic, data)
-        if topic == wire.TOPIC_IMPACT:
+        if topic == topics.IMPACT.name:
             self.impacts += 1
             if self.steps is not None and self.impacts >= self.steps:
                 self.done = True

@@ -34,6 +34,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
 from rimless_ros.core.hybrid import AT_REST, FLIGHT
 from rimless_ros.core.params import MODELS, ParameterError, WheelParams
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
 DISCOVERY_TIMEOUT = 30.0
@@ -244,12 +245,12 @@ class _Driver:
         self.bad_impacts = 0  # malformed /rimless/impact messages (ignored)
         latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(JointState, wire.TOPIC_IMPACT, self._on_impact, latched)
-        node.create_subscription(DiagnosticStatus, wire.ANALYSIS_PREFIX + 'summary',
+        node.create_subscription(JointState, topics.IMPACT.name, self._on_impact, latched)
+        node.create_subscription(DiagnosticStatus, topics.ANALYSIS_PREFIX + 'summary',
                                  self._on_summary, 100)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(DiagnosticStatus, wire.TOPIC_STATUS, self._on_status,
+        node.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
                                  status_qos)
         self.pause = node.create_client(SetBool, '/simulator/pause')
         self.set_atomic = node.create_client(SetParametersAtomically,
@@ -313,7 +314,7 @@ class _Driver:
     def run(self) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
         node = self.node
         # The analyzer must be subscribed before the (volatile) joint states flow.
-        self._spin_until(lambda: node.count_subscribers(wire.TOPIC_JOINT_STATES) >= 1
+        self._spin_until(lambda: node.count_subscribers(topics.JOINT_STATES.name) >= 1
                          and self.summary.service_is_ready() and self.pause.service_is_ready(),
                          DISCOVERY_TIMEOUT, 'the simulator and the analyzer to start')
         self._call(self.pause, self.setbool_type.Request(data=False), '/simulator/pause')

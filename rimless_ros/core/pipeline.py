@@ -31,7 +31,7 @@ import numpy as np
 
 from rimless_ros.core.params import WheelParams
 from rimless_ros.core.step_analysis import (ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR,
-                                           StepAnalyzer)
+                                            StepAnalyzer)
 
 LogFn = Callable[[str, str], None]
 """``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""

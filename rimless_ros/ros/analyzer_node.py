@@ -56,6 +56,7 @@ import numpy as np
 
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 from rimless_ros.ros.parameters import ParamSpec
 
@@ -227,21 +228,21 @@ def _node_class() -> type:
             self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
             self._energy_due = 0.0  # time.monotonic() of the next allowed energy message
             self.add_on_set_parameters_callback(self._on_set_parameters)
-            topic = rm.ANALYSIS_PREFIX
+            topic = topics.ANALYSIS_PREFIX
             self._pubs = {name: self.create_publisher(Float64, topic + name, 10)
                           for name in ('r_bar', 'q_bar', 'eigenvalue', 'step_period',
                                        'step_error_minus', 'step_error_plus',
                                        'energy_linearized', 'energy_kinetic')}
             self._summary_pub = self.create_publisher(DiagnosticStatus, topic + 'summary', 10)
-            self._diag_pub = self.create_publisher(DiagnosticArray, rm.TOPIC_DIAGNOSTICS, 10)
+            self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name, 10)
             latched = {'reliability': ReliabilityPolicy.RELIABLE,
                        'durability': DurabilityPolicy.TRANSIENT_LOCAL}
             self._js_sub = self.create_subscription(
-                JointState, rm.TOPIC_JOINT_STATES, self._on_joint_state,
-                QoSProfile(depth=rm.JOINT_STATES_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
-            self.create_subscription(JointState, rm.TOPIC_IMPACT, self._on_impact,
+                JointState, topics.JOINT_STATES.name, self._on_joint_state,
+                topics.JOINT_STATES.qos())
+            self.create_subscription(JointState, topics.IMPACT.name, self._on_impact,
                                      QoSProfile(depth=1000, **latched))
-            self.create_subscription(DiagnosticStatus, rm.TOPIC_STATUS, self._on_status,
+            self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
                                      QoSProfile(depth=1, **latched))
             self.create_service(Trigger, '~/reset', self._on_reset)
             self.create_service(Trigger, '~/summary', self._on_summary)
@@ -436,7 +437,7 @@ def _node_class() -> type:
                 record = rm.parse_impact(msg)
             except rm.MessageFormatError as exc:
                 self._malformed += 1
-                self.get_logger().warning(f'ignoring a malformed {rm.TOPIC_IMPACT}: {exc}',
+                self.get_logger().warning(f'ignoring a malformed {topics.IMPACT.name}: {exc}',
                                           throttle_duration_sec=5.0)
                 return
             # The samples of the stance this impact ends first, the later ones

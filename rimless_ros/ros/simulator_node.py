@@ -39,6 +39,7 @@ import numpy as np
 from rimless_ros.core.hybrid import HybridSimulator
 from rimless_ros.core.params import ParameterError
 from rimless_ros.ros import parameters as ros_params
+from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
 TICK_PERIOD = 0.001
@@ -75,7 +76,7 @@ def qos_profiles() -> Dict[str, Any]:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     reliable = {'reliability': ReliabilityPolicy.RELIABLE, 'history': HistoryPolicy.KEEP_LAST}
     return {
-        'joint_states': QoSProfile(depth=wire.JOINT_STATES_DEPTH,
+        'joint_states': QoSProfile(depth=topics.JOINT_STATES.depth,
                                    durability=DurabilityPolicy.VOLATILE, **reliable),
         'clock': QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE, **reliable),
         'impact': QoSProfile(depth=IMPACT_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -118,14 +119,14 @@ def _make_node_class() -> type:
                                         self._values['model'], self._values['theta_dot0'])
             self._steady = Clock(clock_type=ClockType.STEADY_TIME)
             qos = qos_profiles()
-            self._pub_js = self.create_publisher(JointState, wire.TOPIC_JOINT_STATES,
+            self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
                                                  qos['joint_states'])
-            self._pub_clock = self.create_publisher(ClockMsg, wire.TOPIC_CLOCK, qos['clock'])
-            self._pub_impact = self.create_publisher(JointState, wire.TOPIC_IMPACT,
+            self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, qos['clock'])
+            self._pub_impact = self.create_publisher(JointState, topics.IMPACT.name,
                                                      qos['impact'])
-            self._pub_status = self.create_publisher(DiagnosticStatus, wire.TOPIC_STATUS,
+            self._pub_status = self.create_publisher(DiagnosticStatus, topics.STATUS.name,
                                                      qos['status'])
-            self._pub_diag = self.create_publisher(DiagnosticArray, wire.TOPIC_DIAGNOSTICS,
+            self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                    qos['diagnostics'])
             self.create_service(Trigger, '~/reset', self._on_reset)
             self.create_service(SetBool, '~/pause', self._on_pause)

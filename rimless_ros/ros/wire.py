@@ -45,18 +45,6 @@ STATUS_KEYS = ('status', 'reason', 'step', 'time', 'alpha', 'phi', 'mass', 'leg_
                'pending_phi')
 """KeyValue keys of ``/rimless/status`` (diagnostic_msgs/DiagnosticStatus)."""
 
-JOINT_STATES_DEPTH = 100
-"""History depth of ``/joint_states`` (publisher and our subscribers): with
-reliable delivery, a subscriber that stalls for up to depth / rate (1 s at
-100 Hz) loses no sample."""
-
-TOPIC_JOINT_STATES = '/joint_states'
-TOPIC_CLOCK = '/clock'
-TOPIC_IMPACT = '/rimless/impact'
-TOPIC_STATUS = '/rimless/status'
-TOPIC_DIAGNOSTICS = '/diagnostics'
-ANALYSIS_PREFIX = '/rimless/analysis/'
-
 
 def new_run_id() -> int:
     """Random run identifier < 2**31 (exact as float64), drawn at start and reset."""
