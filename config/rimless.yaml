@@ -1,27 +1,28 @@
 # Parameters of the rimless_ros nodes (ros2 run ... --ros-args --params-file config/rimless.yaml,
 # or launch/rimless.launch.py).  Units and ranges: docs/ros.md.
+# Generated from the ParamSpec tables (rimless_ros/ros/parameters.py, analyzer_node.py)
+# by `make params`: edit the specs, not this file.
 simulator:
   ros__parameters:
-    alpha: 0.5235987755982988     # [rad] angle between adjacent legs, (0, pi/2); pi/6
-    phi: 0.1                      # [rad] slope, |phi| < pi/2 - alpha/2
-    mass: 1.0                     # [kg] > 0
-    leg_length: 1.0               # [m] > 0
-    gravity: 9.81                 # [m/s^2] > 0
-    model: nonlinear              # nonlinear (eq. 4.01) | linear (eq. 4.015)
-    # theta_dot0 [rad/s] >= 0: leave it out to get model.default_theta_dot0 of the
-    # parameters above (computed at start-up).
-    publish_rate: 100.0           # [Hz of sim time] (0, 10000]
-    real_time_factor: 1.0         # 1 = real time, 0 = as fast as possible
-    burst_limit: 10               # most /joint_states samples per timer tick
-    max_steps: 0                  # stop after this many impacts, 0 = unlimited
-    start_paused: false
-    frame_id: ''
+    alpha: 0.5235987755982988         # [rad] open interval (0, pi/2); together with phi: |phi| < pi/2 - alpha/2
+    phi: 0.1                          # [rad] |phi| < pi/2 - alpha/2 (impact posture above the ground)
+    mass: 1.0                         # [kg] > 0, finite
+    leg_length: 1.0                   # [m] > 0, finite
+    gravity: 9.81                     # [m/s^2] > 0, finite
+    model: 'nonlinear'                # nonlinear | linear
+    # theta_dot0: [rad/s] >= 0, finite; left out = `model.default_theta_dot0` of the start-up values of alpha, phi, mass, leg_length, gravity, model
+    publish_rate: 100.0               # [Hz of sim time] (0, 10000]
+    real_time_factor: 1.0             # [0, 1e+06]
+    burst_limit: 10                   # [messages] [1, 100000]
+    max_steps: 0                      # [impacts] >= 0
+    start_paused: false               # true | false
+    frame_id: ''                      # any string
 analyzer:
   ros__parameters:
-    use_sim_time: true            # the analyzer runs on the simulator's /clock
-    rerun: 'off'                  # off | file (rerun_path) | grpc (rerun_url)
-    rerun_path: rimless_analysis.rrd
-    rerun_url: rerun+http://127.0.0.1:9876/proxy
-    noise_floor: 1.0e-9           # [-] estimates only where |error| > noise_floor * theta_dot_eq
-    abs_noise_floor: 1.0e-12      # [rad/s] ... and > abs_noise_floor
-    energy_publish_rate: 100.0    # [Hz wall] energy topics (latest sample); 0 = every sample
+    use_sim_time: true                # the analyzer runs on the simulator's /clock
+    rerun: 'off'                      # off | file | grpc (file: rerun_path, grpc: rerun_url); read-only
+    rerun_path: 'rimless_analysis.rrd' # non-empty path; read-only
+    rerun_url: 'rerun+http://127.0.0.1:9876/proxy' # rerun+http://127.0.0.1:PORT/proxy; read-only
+    noise_floor: 1.0e-09              # [0, 0.001]
+    abs_noise_floor: 1.0e-12          # [rad/s] (1e-300, 1]
+    energy_publish_rate: 100.0        # [Hz of wall time] [0, 1000]

@@ -3,7 +3,8 @@ Launch the rimless simulator and analyzer with config/rimless.yaml (ROS 2 distro
 
     ros2 launch rimless_ros rimless.launch.py alpha:=0.4 phi:=0.12 model:=linear
 
-The launch arguments override the values of config/rimless.yaml.
+The launch arguments override the values of config/rimless.yaml (both follow the
+ParamSpec tables of rimless_ros/ros/parameters.py).
 """
 
 import os
@@ -23,12 +24,20 @@ def generate_launch_description():
     phi = LaunchConfiguration('phi')
     model = LaunchConfiguration('model')
     return LaunchDescription([
-        DeclareLaunchArgument('alpha', default_value='0.5235987755982988',
-                              description='angle between adjacent legs [rad], (0, pi/2)'),
-        DeclareLaunchArgument('phi', default_value='0.1',
-                              description='slope [rad], |phi| < pi/2 - alpha/2'),
-        DeclareLaunchArgument('model', default_value='nonlinear',
-                              description='stance model: nonlinear | linear'),
+        # name, default and description = the simulator's ParamSpec
+        # (rimless_ros/ros/parameters.py; test/test_param_specs.py checks them).
+        DeclareLaunchArgument(
+            'alpha', default_value='0.5235987755982988',
+            description='angle between adjacent legs alpha (paper Fig. 1) [rad]; valid: open '
+                        'interval (0, pi/2); together with phi: |phi| < pi/2 - alpha/2'),
+        DeclareLaunchArgument(
+            'phi', default_value='0.1',
+            description='slope angle phi, positive downhill [rad]; valid: |phi| < pi/2 - '
+                        'alpha/2 (impact posture above the ground)'),
+        DeclareLaunchArgument(
+            'model', default_value='nonlinear',
+            description='stance model: nonlinear (eq. 4.01) or linear (eq. 4.015); valid: '
+                        'nonlinear | linear'),
         Node(package='rimless_ros', executable='rimless_simulator', name='simulator',
              output='screen',
              parameters=[config, {'alpha': ParameterValue(alpha, value_type=float),

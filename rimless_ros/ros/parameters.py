@@ -1,10 +1,17 @@
 """
-ROS parameters of the simulator node: one table, descriptors and validation glue.
+ROS parameters: :class:`ParamSpec`, the simulator's table, validation glue, generated files.
 
-:data:`SIMULATOR_PARAMETERS` is the single source of truth for the names,
-types, units, ranges and defaults of the ``simulator`` node's parameters;
-the node declares exactly these, ``docs/ros.md`` documents them and
-``test/test_launch_file.py`` checks the launch file and config against them.
+:class:`ParamSpec` is the one description of a ROS parameter (name, type,
+unit, range, default, read-only-ness, when a change takes effect).
+:data:`SIMULATOR_PARAMETERS` here and ``analyzer_node.PARAMETERS`` are the
+tables the two nodes declare; everything else is derived from them:
+
+* ``config/rimless.yaml`` is :func:`config_yaml`, the parameter tables of
+  ``docs/ros.md`` are :func:`markdown_table` (``make params`` rewrites both:
+  ``python -m rimless_ros.ros.parameters --yaml`` / ``--update-docs FILE``);
+* the launch file's arguments are checked against :func:`launch_default` and
+  :func:`launch_description` (``test/test_param_specs.py``, which also fails
+  when a generated file drifts).
 The physics checks themselves live in :mod:`rimless_ros.core.params` and
 :mod:`rimless_ros.core.hybrid` (``WheelParams``, ``check_model``,
 ``check_theta_dot0``); this module only maps ROS parameter values onto them.
@@ -21,9 +28,12 @@ When a change takes effect (``ParamSpec.takes_effect``):
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, Mapping, Optional, Tuple
+import re
+import sys
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from rimless_ros.core.hybrid import check_theta_dot0, default_theta_dot0
 from rimless_ros.core.params import (check_finite, check_model, MODELS, ParameterError,
@@ -45,7 +55,11 @@ class ParamSpec:
     ``kind`` is the static ROS type (``double``, ``integer``, ``string``,
     ``bool``); ``float_range``/``int_range`` the closed range put in the
     descriptor (rclpy enforces it); ``constraints`` the full rule in words
-    (open ends, combinations), enforced by :func:`validate`.
+    (open ends, combinations), enforced by :func:`validate`.  ``read_only``
+    defaults to ``takes_effect == 'start-up'`` (a value read once is declared
+    read-only unless the spec says otherwise); ``default_text`` is how the
+    docs write the default when its repr would not explain it (pi/6, a
+    default computed at start-up).
     """
 
     name: str
@@ -57,6 +71,13 @@ class ParamSpec:
     takes_effect: str
     float_range: Optional[Tuple[float, float]] = None
     int_range: Optional[Tuple[int, int]] = None
+    read_only: Optional[bool] = None
+    default_text: str = ''
+
+    def __post_init__(self) -> None:
+        """Resolve the default read-only-ness (frozen: set through object.__setattr__)."""
+        if self.read_only is None:
+            object.__setattr__(self, 'read_only', self.takes_effect == 'start-up')
 
     def descriptor(self) -> Any:
         """Return the rcl_interfaces/ParameterDescriptor (static typing)."""
@@ -72,7 +93,8 @@ class ParamSpec:
             text += f'; takes effect at the {self.takes_effect}'
         d = ParameterDescriptor(
             name=self.name, type=types[self.kind], description=text,
-            additional_constraints=self.constraints, read_only=False, dynamic_typing=False)
+            additional_constraints=self.constraints, read_only=bool(self.read_only),
+            dynamic_typing=False)
         if self.float_range is not None:
             d.floating_point_range = [FloatingPointRange(
                 from_value=float(self.float_range[0]), to_value=float(self.float_range[1]),
@@ -87,7 +109,7 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('alpha', 'double', DEFAULT_ALPHA, 'rad',
               'angle between adjacent legs alpha (paper Fig. 1)',
               'open interval (0, pi/2); together with phi: |phi| < pi/2 - alpha/2',
-              'next impact', float_range=(0.0, math.pi / 2.0)),
+              'next impact', float_range=(0.0, math.pi / 2.0), default_text='pi/6'),
     ParamSpec('phi', 'double', DEFAULT_PHI, 'rad', 'slope angle phi, positive downhill',
               '|phi| < pi/2 - alpha/2 (impact posture above the ground)',
               'next impact', float_range=(-math.pi / 2.0, math.pi / 2.0)),
@@ -103,7 +125,9 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('theta_dot0', 'double', None, 'rad/s',
               'initial rate at theta = phi - alpha/2; default: '
               'model.default_theta_dot0 of the start-up parameters',
-              '>= 0, finite', 'next reset', float_range=(0.0, math.inf)),
+              '>= 0, finite', 'next reset', float_range=(0.0, math.inf),
+              default_text='`model.default_theta_dot0` of the start-up values of alpha, phi, '
+                           'mass, leg_length, gravity, model'),
     ParamSpec('publish_rate', 'double', 100.0, 'Hz of sim time',
               '/joint_states sampling rate on the sim-time grid k / publish_rate',
               f'(0, {MAX_PUBLISH_RATE:g}]', 'immediately',
@@ -123,7 +147,8 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               '>= 0', 'immediately', int_range=(0, 2 ** 62)),
     ParamSpec('start_paused', 'bool', False, '',
               'start paused (resume with ~/pause false), e.g. to let subscribers of the '
-              'volatile /joint_states connect before a fast run', 'true | false', 'start-up'),
+              'volatile /joint_states connect before a fast run; later changes are accepted '
+              'and ignored', 'true | false', 'start-up', read_only=False),
     ParamSpec('frame_id', 'string', '', '', 'header.frame_id of /joint_states',
               'any string', 'immediately'),
 )
@@ -137,8 +162,6 @@ PARAMETERS: Dict[str, Tuple[str, ...]] = {
 SPECS: Dict[str, ParamSpec] = {p.name: p for p in SIMULATOR_PARAMETERS}
 
 WHEEL_FIELDS = ('alpha', 'phi', 'mass', 'leg_length', 'gravity')
-NEXT_IMPACT = frozenset(WHEEL_FIELDS)
-NEXT_RESET = frozenset(('model', 'theta_dot0'))
 
 
 def describe_range(name: str, values: Mapping[str, Any]) -> str:
@@ -213,3 +236,152 @@ def type_error_reason(name: str, expected: str, got: str) -> str:
     spec = SPECS.get(name)
     rule = f'; valid: {spec.kind} {describe_range(name, {})}' if spec else ''
     return f'Wrong parameter type for {name!r}: expected {expected}, got {got}{rule}'
+
+
+# ------------------------------------------------------------------ generated files
+# config/rimless.yaml and the tables of docs/ros.md are rendered from the specs
+# (``make params``); test/test_param_specs.py fails when a file drifts from them.
+
+BUILTIN_VALUES: Dict[str, Tuple[Tuple[str, Any, str], ...]] = {
+    'simulator': (),
+    'analyzer': (('use_sim_time', True, "the analyzer runs on the simulator's /clock"),),
+}
+"""Node -> (name, value, comment) of rclpy's own parameters set in config/rimless.yaml."""
+
+YAML_HEADER = (
+    '# Parameters of the rimless_ros nodes (ros2 run ... --ros-args --params-file '
+    'config/rimless.yaml,\n'
+    '# or launch/rimless.launch.py).  Units and ranges: docs/ros.md.\n'
+    '# Generated from the ParamSpec tables (rimless_ros/ros/parameters.py, analyzer_node.py)\n'
+    '# by `make params`: edit the specs, not this file.\n')
+
+DOC_BEGIN = '<!-- parameters:{node} generated by `make params` from ParamSpec; do not edit -->'
+DOC_END = '<!-- end parameters:{node} -->'
+
+
+def node_parameters() -> Dict[str, Tuple[ParamSpec, ...]]:
+    """Return node name -> its ParamSpec table (simulator, analyzer), in declaration order."""
+    from rimless_ros.ros import analyzer_node  # the analyzer's table lives with its node
+    return {'simulator': SIMULATOR_PARAMETERS, 'analyzer': tuple(analyzer_node.PARAMETERS)}
+
+
+def yaml_value(value: Any) -> str:
+    """Return ``value`` as a YAML 1.1 scalar that reads back with the same type and value."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        mantissa, _, exponent = text.partition('e')
+        if exponent and '.' not in mantissa:  # YAML 1.1 reads 1e-09 as a string
+            text = f'{mantissa}.0e{exponent}'
+        return text
+    return "'" + str(value).replace("'", "''") + "'"
+
+
+def _unit_prefix(spec: ParamSpec) -> str:
+    return f'[{spec.unit}] ' if spec.unit and spec.unit != '-' else ''
+
+
+def config_yaml(nodes: Optional[Mapping[str, Sequence[ParamSpec]]] = None) -> str:
+    """
+    Return the text of config/rimless.yaml: every parameter at its default.
+
+    Each line's comment gives the unit, the valid range and ``read-only``; a
+    parameter without a static default (theta_dot0) is a comment saying so.
+    """
+    nodes = node_parameters() if nodes is None else nodes
+    lines = [YAML_HEADER.rstrip('\n')]
+    for node, specs in nodes.items():
+        lines += [f'{node}:', '  ros__parameters:']
+        for name, value, comment in BUILTIN_VALUES.get(node, ()):
+            lines.append(f'    {name + ": " + yaml_value(value):<33} # {comment}')
+        for spec in specs:
+            comment = _unit_prefix(spec) + spec.constraints
+            if spec.read_only:
+                comment += '; read-only'
+            if spec.default is None:
+                lines.append(f'    # {spec.name}: {comment}; left out = '
+                             f'{spec.default_text or "computed at start-up"}')
+                continue
+            lines.append(f'    {spec.name + ": " + yaml_value(spec.default):<33} # {comment}')
+    return '\n'.join(lines) + '\n'
+
+
+def _cell(text: str) -> str:
+    return text.replace('|', '\\|') if text else '-'
+
+
+def markdown_table(specs: Sequence[ParamSpec]) -> str:
+    """Return the docs table of ``specs``: name, type, unit, default, valid, read-only, ..."""
+    rows = ['| name | type | unit | default | valid | read-only | takes effect | meaning |',
+            '|---|---|---|---|---|---|---|---|']
+    for spec in specs:
+        if spec.default_text:
+            default = spec.default_text
+        elif spec.kind == 'string':
+            default = repr(spec.default) if spec.default == '' else str(spec.default)
+        else:
+            default = yaml_value(spec.default)
+        rows.append('| ' + ' | '.join([
+            f'`{spec.name}`', spec.kind, _cell(spec.unit), _cell(default),
+            _cell(spec.constraints), 'yes' if spec.read_only else 'no',
+            _cell(spec.takes_effect), _cell(spec.description)]) + ' |')
+    return '\n'.join(rows) + '\n'
+
+
+def update_docs(text: str, nodes: Optional[Mapping[str, Sequence[ParamSpec]]] = None) -> str:
+    """Return ``text`` with every marked parameter table replaced by :func:`markdown_table`."""
+    nodes = node_parameters() if nodes is None else nodes
+    for node, specs in nodes.items():
+        begin, end = DOC_BEGIN.format(node=node), DOC_END.format(node=node)
+        pattern = re.compile(re.escape(begin) + r'\n.*?' + re.escape(end), re.S)
+        text = pattern.sub(lambda _: f'{begin}\n{markdown_table(specs)}{end}', text)
+    return text
+
+
+def launch_default(spec: ParamSpec) -> str:
+    """Return the ``default_value`` of the launch argument of ``spec`` (a string)."""
+    return yaml_value(spec.default).strip("'") if spec.kind == 'string' else yaml_value(
+        spec.default)
+
+
+def launch_description(spec: ParamSpec) -> str:
+    """Return the ``description`` of the launch argument of ``spec``: meaning, unit, range."""
+    unit = f' [{spec.unit}]' if spec.unit and spec.unit != '-' else ''
+    return f'{spec.description}{unit}; valid: {spec.constraints}'
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Print config/rimless.yaml (``--yaml``) or a docs table, or update a docs file."""
+    parser = argparse.ArgumentParser(
+        prog='python -m rimless_ros.ros.parameters',
+        description='Render the files generated from the ParamSpec tables.')
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument('--yaml', action='store_true', help='print config/rimless.yaml')
+    group.add_argument('--markdown', choices=('simulator', 'analyzer'),
+                       help='print the parameter table of a node')
+    group.add_argument('--update-docs', metavar='FILE',
+                       help='rewrite the marked parameter tables of FILE in place')
+    args = parser.parse_args(argv)
+    if args.yaml:
+        sys.stdout.write(config_yaml())
+    elif args.markdown:
+        sys.stdout.write(markdown_table(node_parameters()[args.markdown]))
+    else:
+        with open(args.update_docs) as f:
+            text = f.read()
+        new = update_docs(text)
+        if DOC_BEGIN.format(node='simulator') not in new:
+            print(f'{args.update_docs}: no "{DOC_BEGIN.format(node="simulator")}" marker',
+                  file=sys.stderr)
+            return 2
+        if new != text:
+            with open(args.update_docs, 'w') as f:
+                f.write(new)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""
+ParamSpec is the one source: config, docs tables and launch arguments follow it.
+
+``config/rimless.yaml`` and the marked tables of ``docs/ros.md`` must equal
+what :mod:`rimless_ros.ros.parameters` renders (``make params`` rewrites
+them); the launch file's arguments must carry the spec's name, default and
+description (meaning, unit, range) and the spec's type.  Each check is also
+read back semantically (the YAML values and types, the table's names and
+read-only column, the descriptors' ranges), and the self-checks at the end
+show that a drifted spec (default, unit, range, read-only-ness) makes every
+comparison fail.
+"""
+
+import ast
+import dataclasses
+import os
+import subprocess
+import sys
+
+import pytest
+from rimless_ros.ros import parameters as ros_params
+import yaml
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(ROOT, 'config', 'rimless.yaml')
+DOCS = os.path.join(ROOT, 'docs', 'ros.md')
+LAUNCH = os.path.join(ROOT, 'launch', 'rimless.launch.py')
+PY_TYPES = {'double': float, 'integer': int, 'string': str, 'bool': bool}
+
+
+def _read(path):
+    with open(path) as f:
+        return f.read()
+
+
+def launch_problems(source, specs):
+    """
+    Return what is wrong with the launch arguments of ``source`` against ``specs``.
+
+    Each ``DeclareLaunchArgument(name, default_value=..., description=...)``
+    must be a spec with :func:`launch_default`/:func:`launch_description`,
+    and be passed to the simulator as ``{name: ParameterValue(<its
+    LaunchConfiguration>, value_type=<the spec's Python type>)}``.
+    """
+    tree = ast.parse(source)
+    problems, declared = [], {}
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Call)
+                and getattr(node.func, 'id', None) == 'DeclareLaunchArgument'):
+            name = ast.literal_eval(node.args[0])
+            kw = {k.arg: ast.literal_eval(k.value) for k in node.keywords}
+            declared[name] = kw
+            if name not in specs:
+                problems.append(f'{name}: not a simulator parameter')
+                continue
+            spec = specs[name]
+            if kw.get('default_value') != ros_params.launch_default(spec):
+                problems.append(f'{name}: default_value {kw.get("default_value")!r} != '
+                                f'{ros_params.launch_default(spec)!r}')
+            if kw.get('description') != ros_params.launch_description(spec):
+                problems.append(f'{name}: description {kw.get("description")!r} != '
+                                f'{ros_params.launch_description(spec)!r}')
+    configs = {}  # variable -> launch argument, from "alpha = LaunchConfiguration('alpha')"
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
+                and getattr(node.value.func, 'id', None) == 'LaunchConfiguration'):
+            configs[node.targets[0].id] = ast.literal_eval(node.value.args[0])
+    passed = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values):
+                if (isinstance(value, ast.Call)
+                        and getattr(value.func, 'id', None) == 'ParameterValue'):
+                    param = ast.literal_eval(key)
+                    var = value.args[0].id
+                    vtype = {k.arg: k.value.id for k in value.keywords}['value_type']
+                    passed[param] = (configs.get(var), vtype)
+    for name in declared:
+        if name not in specs:
+            continue
+        want = (name, PY_TYPES[specs[name].kind].__name__)
+        if passed.get(name) != want:
+            problems.append(f'{name}: passed as {passed.get(name)}, want '
+                            f'ParameterValue(LaunchConfiguration({name!r}), value_type={want[1]})')
+    if not declared:
+        problems.append('no DeclareLaunchArgument')
+    return problems
+
+
+# ------------------------------------------------------------------ config/rimless.yaml
+
+def test_config_is_generated_from_the_specs():
+    """config/rimless.yaml is exactly what `make params` writes (else: run it)."""
+    assert _read(CONFIG) == ros_params.config_yaml(), 'config/rimless.yaml drifted: make params'
+
+
+def test_config_values_are_the_spec_defaults():
+    """Read back: every parameter with a static default, its value and exact type."""
+    data = yaml.safe_load(_read(CONFIG))
+    nodes = ros_params.node_parameters()
+    assert set(data) == set(nodes)
+    for node, specs in nodes.items():
+        values = dict(data[node]['ros__parameters'])
+        for name, value, _ in ros_params.BUILTIN_VALUES[node]:
+            assert values.pop(name) == value
+        assert list(values) == [s.name for s in specs if s.default is not None], node
+        for spec in specs:
+            if spec.default is not None:
+                assert type(values[spec.name]) is PY_TYPES[spec.kind], spec.name
+                assert values[spec.name] == spec.default, spec.name
+
+
+def test_config_comments_give_unit_range_and_read_only():
+    text = _read(CONFIG)
+    for specs in ros_params.node_parameters().values():
+        for spec in specs:
+            line = next(line for line in text.splitlines()
+                        if line.strip().lstrip('# ').startswith(spec.name + ':'))
+            comment = line.split('#')[-1]
+            assert spec.constraints in comment, line
+            if spec.unit and spec.unit != '-':
+                assert f'[{spec.unit}]' in comment, line
+            assert ('read-only' in comment) == spec.read_only, line
+
+
+# ----------------------------------------------------------------------------- docs
+
+def _doc_rows(text, node):
+    begin = ros_params.DOC_BEGIN.format(node=node)
+    end = ros_params.DOC_END.format(node=node)
+    assert text.count(begin) == 1 and text.count(end) == 1, node
+    table = text.split(begin)[1].split(end)[0].strip().splitlines()
+    header = [c.strip() for c in table[0].strip('|').split('|')]
+    rows = []
+    for line in table[2:]:
+        cells = [c.strip().replace('\\|', '|')
+                 for c in line.strip().strip('|').replace('\\|', '\0').split('|')]
+        rows.append(dict(zip(header, [c.replace('\0', '|') for c in cells])))
+    return rows
+
+
+def test_docs_tables_are_generated_from_the_specs():
+    """The marked tables of docs/ros.md are exactly the rendered ones (else: make params)."""
+    text = _read(DOCS)
+    assert ros_params.update_docs(text) == text, 'docs/ros.md tables drifted: make params'
+
+
+@pytest.mark.parametrize('node', ['simulator', 'analyzer'])
+def test_docs_table_rows_match_the_specs(node):
+    """Read back: one row per parameter with its type, unit, range and read-only-ness."""
+    specs = ros_params.node_parameters()[node]
+    rows = _doc_rows(_read(DOCS), node)
+    assert [r['name'] for r in rows] == [f'`{s.name}`' for s in specs]
+    for row, spec in zip(rows, specs):
+        assert row['type'] == spec.kind
+        assert row['unit'] == (spec.unit or '-')
+        assert row['valid'] == spec.constraints
+        assert row['read-only'] == ('yes' if spec.read_only else 'no')
+        assert row['takes effect'] == spec.takes_effect
+
+
+# --------------------------------------------------------------------------- launch
+
+def test_launch_arguments_follow_the_specs():
+    """Name, default, description and type of every launch argument are the spec's."""
+    problems = launch_problems(_read(LAUNCH), ros_params.SPECS)
+    assert not problems, '\n'.join(problems)
+
+
+# --------------------------------------------------------------- the specs themselves
+
+@pytest.mark.parametrize('node', ['simulator', 'analyzer'])
+def test_descriptors_carry_type_range_and_read_only(node):
+    """What rclpy enforces (descriptor) is what the spec and the docs say."""
+    from rcl_interfaces.msg import ParameterType
+    kinds = {'double': ParameterType.PARAMETER_DOUBLE,
+             'integer': ParameterType.PARAMETER_INTEGER,
+             'string': ParameterType.PARAMETER_STRING, 'bool': ParameterType.PARAMETER_BOOL}
+    for spec in ros_params.node_parameters()[node]:
+        d = spec.descriptor()
+        assert (d.name, d.type, d.read_only, d.dynamic_typing) == (
+            spec.name, kinds[spec.kind], spec.read_only, False)
+        assert d.additional_constraints == spec.constraints
+        if spec.float_range is not None:
+            r = d.floating_point_range[0]
+            assert (r.from_value, r.to_value) == spec.float_range
+        if spec.int_range is not None:
+            r = d.integer_range[0]
+            assert (r.from_value, r.to_value) == spec.int_range
+        assert spec.unit == '' or f'[{spec.unit}]' in d.description
+        if spec.default is not None:
+            assert type(spec.default) is PY_TYPES[spec.kind], spec.name
+        if spec.default is not None and (spec.float_range or spec.int_range):
+            low, high = spec.float_range or spec.int_range
+            assert low <= spec.default <= high, spec.name
+
+
+def test_read_only_is_what_the_nodes_declare():
+    """Read once at start-up = read-only, except start_paused (accepted and ignored later)."""
+    read_only = {n: {s.name for s in specs if s.read_only}
+                 for n, specs in ros_params.node_parameters().items()}
+    assert read_only == {'simulator': set(),
+                         'analyzer': {'rerun', 'rerun_path', 'rerun_url'}}
+
+
+def test_simulator_defaults_pass_validation():
+    values = {s.name: s.default for s in ros_params.SIMULATOR_PARAMETERS}
+    values['theta_dot0'] = ros_params.startup_theta_dot0(values)
+    assert ros_params.validate(values) == values
+
+
+def test_generator_command_prints_the_config():
+    """`python -m rimless_ros.ros.parameters --yaml` (what `make params` runs)."""
+    proc = subprocess.run([sys.executable, '-m', 'rimless_ros.ros.parameters', '--yaml'],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == _read(CONFIG)
+
+
+def test_update_docs_without_markers_is_refused(tmp_path):
+    path = tmp_path / 'no_markers.md'
+    path.write_text('# nothing here\n')
+    proc = subprocess.run([sys.executable, '-m', 'rimless_ros.ros.parameters',
+                           '--update-docs', str(path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count('\n') == 1, proc.stderr
+    assert 'no_markers.md' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+# ----------------------------------------------- self-checks: a drift is always caught
+
+DRIFTS = {
+    'default': {'default': 0.15},
+    'unit': {'unit': 'deg'},
+    'range': {'constraints': '(-1, 1)'},
+    'read_only': {'read_only': True},
+    'description': {'description': 'slope'},
+}
+
+
+@pytest.mark.parametrize('field', sorted(DRIFTS))
+def test_self_check_a_drifted_spec_fails_every_comparison(field):
+    """Change one field of phi's spec: config, docs and launch checks all see it."""
+    nodes = ros_params.node_parameters()
+    drifted = tuple(dataclasses.replace(s, **DRIFTS[field]) if s.name == 'phi' else s
+                    for s in nodes['simulator'])
+    nodes = dict(nodes, simulator=drifted)
+    docs = _read(DOCS)
+    if field != 'description':  # the config comment has no meaning text
+        assert ros_params.config_yaml(nodes) != _read(CONFIG)
+    assert ros_params.update_docs(docs, nodes) != docs
+    if field in ('default', 'unit', 'range', 'description'):
+        assert launch_problems(_read(LAUNCH), {s.name: s for s in drifted})
+
+
+def test_self_check_launch_problems_sees_a_wrong_type_and_unknown_name():
+    source = _read(LAUNCH).replace('ParameterValue(phi, value_type=float)',
+                                   'ParameterValue(phi, value_type=str)')
+    assert source != _read(LAUNCH)
+    assert any(p.startswith('phi: passed as') for p in launch_problems(
+        source, ros_params.SPECS))
+    source = _read(LAUNCH).replace("DeclareLaunchArgument(\n            'model'",
+                                   "DeclareLaunchArgument(\n            'modell'")
+    assert source != _read(LAUNCH)
+    assert 'modell: not a simulator parameter' in launch_problems(source, ros_params.SPECS)
