@@ -7,12 +7,28 @@ private ROS log dir and an ament index that points at the running
 interpreter's prefix.  ROS_DOMAIN_ID, ROS_LOG_DIR and AMENT_PREFIX_PATH are
 kept when already set.  This runs at import time, i.e. before any test module
 can import ``rclpy``; child processes inherit ``os.environ``.
+
+Fixtures (the processes are started and stopped with the package's own
+helpers, :mod:`rimless_ros.cli.processes`, through ``ros_helpers``):
+
+* ``rimless_cli`` -- ``rimless_cli('theory', '--json')`` runs the ``rimless``
+  command to completion and returns the ``subprocess.CompletedProcess``;
+* ``ros_processes`` -- ``ros_processes.node('rimless_simulator', {'alpha': 0.4})``
+  or ``ros_processes.command(['rimless', 'record', ...])`` start a
+  :class:`ros_helpers.NodeProcess`; every one still running at the end of the
+  test is stopped by ``processes.stop_all`` (SIGINT to all, then SIGTERM, SIGKILL).
+
+The markers (``linter``, ``ros``, ``slow``) are registered in setup.cfg, and
+setup.cfg's ``pythonpath = test`` makes ``ros_helpers``/``rrd_reader`` importable.
 """
 
 import os
 import random
 import sys
 import tempfile
+from typing import Any, Dict, Iterator, List, Optional, Sequence
+
+import pytest
 
 # Never let a test node discover (or be discovered by) other hosts.
 if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') not in ('LOCALHOST', 'OFF'):
@@ -25,16 +41,56 @@ if not os.environ.get('AMENT_PREFIX_PATH'):
     os.environ['AMENT_PREFIX_PATH'] = sys.prefix
 
 
-def pytest_configure(config):
-    """Register the project's markers (also listed in setup.cfg)."""
-    config.addinivalue_line(
-        'markers', 'ros: test starts ROS 2 nodes/processes (localhost discovery only)')
-    config.addinivalue_line(
-        'markers', 'slow: slow test (e.g. colcon build); deselect with -m "not slow"')
-
-
 def pytest_report_header(config):
     """Show the ROS isolation settings in the pytest header."""
     keys = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'ROS_LOG_DIR',
             'AMENT_PREFIX_PATH')
     return ['ros env: ' + ' '.join('%s=%s' % (k, os.environ.get(k)) for k in keys)]
+
+
+class RosProcesses:
+    """Starts node executables and commands; :meth:`stop_all` ends every one still running."""
+
+    def __init__(self) -> None:
+        """Start with no process."""
+        self.started: List[Any] = []
+
+    def node(self, executable: str, params: Optional[Dict[str, Any]] = None,
+             **kwargs: Any) -> Any:
+        """Start console script ``executable`` with ``-p`` parameters (ros_helpers.start_node)."""
+        import ros_helpers
+        proc = ros_helpers.start_node(executable, params, **kwargs)
+        self.started.append(proc)
+        return proc
+
+    def command(self, command: Sequence[str], env: Optional[Dict[str, str]] = None) -> Any:
+        """Start ``command``; a first word ``rimless*`` is the console script of this install."""
+        import ros_helpers
+        command = list(command)
+        if command and command[0].startswith('rimless') and os.sep not in command[0]:
+            command = ros_helpers.executable_command(command[0]) + command[1:]
+        proc = ros_helpers.NodeProcess(command, env=env)
+        self.started.append(proc)
+        return proc
+
+    def stop_all(self) -> None:
+        """Stop every started process in parallel (processes.stop_all), keeping the output."""
+        from rimless_ros.cli.processes import stop_all
+        stop_all(self.started)
+
+
+@pytest.fixture
+def rimless_cli():
+    """Return ``run(*args, timeout=120, cwd=None, env=None)``: the ``rimless`` command."""
+    import ros_helpers
+    return ros_helpers.run_rimless
+
+
+@pytest.fixture
+def ros_processes() -> Iterator[RosProcesses]:
+    """Yield a :class:`RosProcesses`; every process it started is stopped afterwards."""
+    processes = RosProcesses()
+    try:
+        yield processes
+    finally:
+        processes.stop_all()

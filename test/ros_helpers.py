@@ -1,71 +1,79 @@
 """
-Shared helpers of the ROS tests: node subprocesses, waiting with timeouts, clean stops.
+Shared helpers of the ROS and CLI tests: processes, waiting with timeouts, clean stops.
 
-Every helper here is synchronisation by condition (matching, service
-availability, message counts) with a timeout; none sleeps a fixed time to
-"let things settle".
+Processes are started and stopped with the package's own helpers
+(:mod:`rimless_ros.cli.processes`: :func:`node_command`, :class:`Child`,
+:func:`stop_all`, :func:`child_env`, localhost discovery forced), so the tests
+run the nodes exactly as ``rimless demo`` and the benchmarks do.  Every helper
+here is synchronisation by condition (matching, service availability,
+message counts) with a timeout; none sleeps a fixed time to "let things settle".
 
-* :func:`ros_env` -- the environment of a child process (localhost discovery forced).
 * :func:`executable_command` -- the console script next to ``sys.executable``,
-  falling back to ``python -m module``.
-* :class:`NodeProcess` -- start an executable, stop it with SIGINT/SIGTERM,
-  collect exit status and output, and report Fast DDS shared-memory segments
-  (``/dev/shm/fastrtps_*``, ``/dev/shm/sem.fastrtps_*``) the process left behind.
+  falling back to ``python -m <module of its entry point>``.
+* :func:`run_rimless` -- run the ``rimless`` command to completion (the
+  ``rimless_cli`` fixture of conftest.py).
+* :class:`NodeProcess` -- a :class:`~rimless_ros.cli.processes.Child` that also
+  keeps its output readable after the stop and reports the Fast DDS
+  shared-memory segments (``/dev/shm/fastrtps_*``, ``/dev/shm/sem.fastrtps_*``)
+  the process left behind (the ``ros_processes`` fixture stops them all).
 * :class:`TestNode` -- an rclpy node with its own context and executor for a
   test, plus :meth:`TestNode.spin_until`, :meth:`TestNode.wait_for_publishers`,
   :meth:`TestNode.wait_for_subscribers`, :meth:`TestNode.wait_for_service`,
   :meth:`TestNode.call`.
+
+This directory is on ``sys.path`` through setup.cfg's ``pythonpath = test``.
 """
 
 from __future__ import annotations
 
+import functools
+from importlib import metadata
 import os
 import signal
 import subprocess
-import sys
-import tempfile
 import time
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Set
 
-from rimless_ros.cli.processes import ros_param_args
+from rimless_ros.cli.processes import Child, child_env, node_command, ros_param_args
 
 DISCOVERY_TIMEOUT = 20.0
 """Seconds to wait for DDS discovery (matching, services); discovery takes ~2.6 s."""
 
 STOP_TIMEOUT = 15.0
-"""Seconds a node gets to exit after SIGINT/SIGTERM before it is killed."""
+"""Seconds a node gets to exit after SIGINT (and again after SIGTERM) before it is killed."""
+
+CLI_TIMEOUT = 120.0
+"""Seconds a ``rimless`` command may run in :func:`run_rimless`."""
 
 SHM_DIR = '/dev/shm'
 SHM_PREFIXES = ('fastrtps_', 'sem.fastrtps_', 'fastdds_', 'sem.fastdds_')
 
 
-def ros_env(extra: Optional[Dict[str, str]] = None) -> Dict[str, str]:
-    """Return ``os.environ`` for a ROS child: localhost-only discovery, unbuffered output."""
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    if not env.get('ROS_LOG_DIR'):
-        env['ROS_LOG_DIR'] = tempfile.mkdtemp(prefix='rimless-roslog-')
-    if extra:
-        env.update(extra)
-    return env
+@functools.lru_cache(maxsize=None)
+def console_module(name: str) -> str:
+    """Return the module of console script ``name`` (from the installed entry points)."""
+    for entry in metadata.entry_points(group='console_scripts'):
+        if entry.name == name and entry.value.startswith('rimless_ros.'):
+            return entry.value.split(':')[0]
+    raise LookupError(f'no console script {name!r} of rimless_ros is installed')
 
 
 def executable_command(name: str, module: Optional[str] = None) -> List[str]:
     """
-    Return the command that runs console script ``name``.
+    Return the command that runs console script ``name`` (:func:`node_command`).
 
     The script next to ``sys.executable`` (the venv's bin) is preferred; if it
-    is missing, ``python -m module`` is used (``module`` defaults to
-    ``rimless_ros.<name without the rimless_ prefix>_node``).
+    is missing, ``python -m module`` (default: the module of its entry point).
     """
-    path = os.path.join(os.path.dirname(sys.executable), name)
-    if os.path.isfile(path) and os.access(path, os.X_OK):
-        return [path]
-    if module is None:
-        module = 'rimless_ros.' + name.replace('rimless_', '') + '_node'
-    return [sys.executable, '-m', module]
+    return node_command(name, module or console_module(name))
+
+
+def run_rimless(*args: Any, timeout: float = CLI_TIMEOUT, cwd: Optional[str] = None,
+                env: Optional[Dict[str, str]] = None) -> subprocess.CompletedProcess:
+    """Run ``rimless ARGS`` (as a user would) to completion; return the finished process."""
+    return subprocess.run(executable_command('rimless') + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=timeout, cwd=cwd,
+                          env=child_env(env), stdin=subprocess.DEVNULL)
 
 
 def ros_args(params: Optional[Dict[str, Any]] = None, node_name: Optional[str] = None,
@@ -152,52 +160,41 @@ def pid_alive(pid: int) -> bool:
     return _pid_alive(pid)
 
 
-class NodeProcess:
+class NodeProcess(Child):
     """
-    A ROS executable run as a subprocess, with a clean stop.
+    A ROS executable (or the ``rimless`` command) run as a :class:`Child`, with a clean stop.
 
     stdout/stderr go to temporary files (never a pipe that could fill up and
     block the child).  Use as a context manager: on exit the process is
-    stopped with SIGINT (then SIGTERM, SIGKILL) if still running.
+    stopped with SIGINT (then SIGTERM, SIGKILL) if still running; its output
+    stays readable afterwards (:attr:`stdout`, :attr:`stderr`, :meth:`output`).
     """
 
-    def __init__(self, command: Sequence[str], env: Optional[Dict[str, str]] = None,
-                 cwd: Optional[str] = None) -> None:
-        """Start ``command`` with :func:`ros_env` (plus ``env``)."""
-        self.command = list(command)
+    def __init__(self, command: Sequence[str], env: Optional[Dict[str, str]] = None) -> None:
+        """Start ``command`` with :func:`child_env` (plus ``env``)."""
         # Shared-memory files that existed before: not this process's leftovers
         # (Fast DDS port segments persist and are reused by later participants).
         self.shm_before = shm_files()
-        self._out = tempfile.TemporaryFile(mode='w+b')
-        self._err = tempfile.TemporaryFile(mode='w+b')
-        self.proc = subprocess.Popen(self.command, env=ros_env(env), cwd=cwd,
-                                     stdout=self._out, stderr=self._err,
-                                     stdin=subprocess.DEVNULL)
-        self.pid = self.proc.pid
         self.shm_seen: Set[str] = set()
         self.returncode: Optional[int] = None
         self._final = ('', '')
+        super().__init__(os.path.basename(command[0]), command, env)
 
     def __enter__(self) -> 'NodeProcess':
         """Return self."""
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        """Stop the process if it still runs."""
-        if self.proc.poll() is None:
-            self.stop()
-        self._close()
-
-    def poll(self) -> Optional[int]:
-        """Return the exit status, or None while running."""
-        return self.proc.poll()
+        """Stop the process if it still runs; keep its output."""
+        self.close()
 
     def record_shm(self) -> Set[str]:
         """Remember (and return) the Fast DDS /dev/shm files the running process uses."""
         self.shm_seen |= shm_files_of(self.pid)
         return set(self.shm_seen)
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT) -> int:
+    def stop(self, sig: int = signal.SIGINT,  # type: ignore[override]
+             timeout: float = STOP_TIMEOUT) -> int:
         """
         Send ``sig`` and wait up to ``timeout`` s; escalate to SIGTERM then SIGKILL.
 
@@ -205,19 +202,25 @@ class NodeProcess:
         """
         if self.proc.poll() is None:
             self.record_shm()
-            self.proc.send_signal(sig)
-            try:
-                self.returncode = self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.terminate()
-                try:
-                    self.returncode = self.proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.returncode = self.proc.wait()
-        else:
-            self.returncode = self.proc.returncode
+        signals = (sig,) if sig == signal.SIGTERM else (sig, signal.SIGTERM)
+        self.returncode = Child.stop(self, timeout, signals)
         return self.returncode
+
+    def close(self, timeout: float = STOP_TIMEOUT,
+              signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
+        """Stop (as :meth:`Child.close`, used by ``stop_all``), keeping the output readable."""
+        if self._out.closed:
+            return
+        try:
+            if self.proc.poll() is None:
+                self.record_shm()
+            self.returncode = Child.stop(self, timeout, signals)
+        finally:
+            # Read the output once into memory, then drop the files.
+            out, err = self.stdout, self.stderr
+            self._out.close()
+            self._err.close()
+            self._final = (out, err)
 
     def wait(self, timeout: float) -> Optional[int]:
         """Wait for the process to exit by itself; return its status or None on timeout."""
@@ -267,13 +270,6 @@ class NodeProcess:
     def output(self) -> str:
         """Return stdout and stderr, for assertion messages."""
         return f'--- stdout ---\n{self.stdout}\n--- stderr ---\n{self.stderr}'
-
-    def _close(self) -> None:
-        # Keep the output readable after the with block: read it once into memory.
-        out, err = self.stdout, self.stderr
-        self._out.close()
-        self._err.close()
-        self._final = (out, err)
 
 
 def start_node(name: str, params: Optional[Dict[str, Any]] = None,

@@ -2,9 +2,6 @@
 
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,14 +9,12 @@ from rimless_ros.core import hybrid as model
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 
-BIN = os.path.join(os.path.dirname(sys.executable), 'rimless')
+from ros_helpers import run_rimless
 
 
 def rimless(*args, check=True):
     """Run the installed console script (as a user would) and return the process."""
-    cmd = [BIN] if os.path.exists(BIN) else [sys.executable, '-m', 'rimless_ros.cli.main']
-    proc = subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True,
-                          timeout=120)
+    proc = run_rimless(*args)
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc
@@ -137,10 +132,8 @@ def test_sweep_csv_and_npz(tmp_path):
     (['sweep', '--out', 'm.csv', '--alpha-min', '1', '--alpha-max', '0.5'], 'must be <'),
     (['bogus'], 'invalid choice'),
 ])
-def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
-    proc = subprocess.run(([BIN] if os.path.exists(BIN) else
-                           [sys.executable, '-m', 'rimless_ros.cli.main']) + args,
-                          capture_output=True, text=True, cwd=tmp_path, timeout=60)
+def test_bad_input_exits_2_with_one_line(args, needle, tmp_path, rimless_cli):
+    proc = rimless_cli(*args, cwd=tmp_path, timeout=60)
     assert proc.returncode == 2
     assert proc.stdout == ''
     lines = proc.stderr.strip().splitlines()

@@ -2,12 +2,10 @@
 
 import json
 import math
-import os
 import signal
-import sys
 
 import pytest
-from ros_helpers import children_of, NodeProcess, pid_alive, TestNode
+from ros_helpers import children_of, executable_command, NodeProcess, pid_alive, TestNode
 
 pytestmark = pytest.mark.ros
 
@@ -15,9 +13,7 @@ TIMEOUT = 120.0
 
 
 def _demo(*args):
-    rimless = os.path.join(os.path.dirname(sys.executable), 'rimless')
-    cmd = [rimless] if os.path.exists(rimless) else [sys.executable, '-m', 'rimless_ros.cli.main']
-    return NodeProcess(cmd + ['demo'] + list(args))
+    return NodeProcess(executable_command('rimless') + ['demo'] + list(args))
 
 
 def _descendants(pid):

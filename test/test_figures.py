@@ -19,8 +19,7 @@ from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 from rimless_ros.visualization import paper_recording as figures
 
-sys.path.insert(0, os.path.dirname(__file__))
-from rrd_reader import read_rrd, verify  # noqa: E402
+from rrd_reader import read_rrd, verify
 
 PARAMS = WheelParams(alpha=math.pi / 6.0, phi=0.10)
 OMEGA = math.sqrt(9.81)

@@ -227,6 +227,32 @@ def test_update_docs_without_markers_is_refused(tmp_path):
     assert 'no_markers.md' in proc.stderr and 'Traceback' not in proc.stderr
 
 
+@pytest.mark.ros
+def test_nodes_started_with_the_config_have_the_spec_defaults(ros_processes):
+    """Both nodes read config/rimless.yaml (rcl's parser); values and read-only as specified."""
+    from rcl_interfaces.srv import DescribeParameters
+    import ros_helpers
+    nodes = ros_params.node_parameters()
+    ros_processes.node('rimless_simulator', {'start_paused': True}, params_file=CONFIG)
+    ros_processes.node('rimless_analyzer', params_file=CONFIG)
+    with ros_helpers.TestNode('param_specs_test') as tn:
+        for node, specs in nodes.items():
+            names = [s.name for s in specs]
+            got = ros_helpers.get_parameters(tn, node, names + ['use_sim_time'])
+            want = {s.name: s.default for s in specs}
+            if node == 'simulator':
+                want['theta_dot0'] = ros_params.startup_theta_dot0(want)
+                want['start_paused'] = True  # the -p after the file wins
+            want['use_sim_time'] = node == 'analyzer'
+            assert got == want, node
+            client = tn.node.create_client(DescribeParameters, f'/{node}/describe_parameters')
+            request = DescribeParameters.Request()
+            request.names = names
+            described = tn.call(client, request).descriptors
+            assert [(d.name, d.read_only) for d in described] == [
+                (s.name, s.read_only) for s in specs], node
+
+
 # ----------------------------------------------- self-checks: a drift is always caught
 
 DRIFTS = {

@@ -26,8 +26,7 @@ from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.ros.wire import ImpactRecord
 from rimless_ros.visualization.rerun_logger import RerunLogger, spoke_count
 
-sys.path.insert(0, os.path.dirname(__file__))
-from rrd_reader import positions, read_rrd, text_log, verify  # noqa: E402
+from rrd_reader import positions, read_rrd, text_log, verify
 
 ALPHA = math.pi / 6.0
 PHI = 0.1
