@@ -12,6 +12,7 @@ tables the two nodes declare; everything else is derived from them:
 * the launch file's arguments are checked against :func:`launch_default` and
   :func:`launch_description` (``test/test_param_specs.py``, which also fails
   when a generated file drifts).
+
 The physics checks themselves live in :mod:`rimless_ros.core.params` and
 :mod:`rimless_ros.core.hybrid` (``WheelParams``, ``check_model``,
 ``check_theta_dot0``); this module only maps ROS parameter values onto them.
@@ -23,7 +24,9 @@ When a change takes effect (``ParamSpec.takes_effect``):
   parameters (an impact map uses the alpha of the stance that ends, eq. 2.10);
 * ``next reset``: model, theta_dot0 (they define a run's initial condition);
 * ``immediately``: publish_rate, real_time_factor, burst_limit, max_steps, frame_id;
-* ``start-up``: start_paused (read once; later changes are accepted and ignored).
+* ``start-up``: read once.  Such a parameter is declared read-only
+  (``ParamSpec.read_only``), except start_paused, whose later changes are
+  accepted and ignored.
 """
 
 from __future__ import annotations
