@@ -140,7 +140,8 @@ def shm_in_use() -> Set[str]:
     return used
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Return whether process ``pid`` exists and is not a zombie."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -153,11 +154,6 @@ def _pid_alive(pid: int) -> bool:
             return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return False
-
-
-def pid_alive(pid: int) -> bool:
-    """Return whether process ``pid`` exists and is not a zombie."""
-    return _pid_alive(pid)
 
 
 class NodeProcess(Child):
@@ -446,12 +442,3 @@ def children_of(pid: int) -> List[int]:
         if int(fields[1]) == pid and fields[0] != 'Z':
             out.append(int(entry))
     return out
-
-
-def kill_quietly(pids: Iterable[int]) -> None:
-    """SIGKILL the given PIDs (test clean-up of processes the test itself caused)."""
-    for pid in pids:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
