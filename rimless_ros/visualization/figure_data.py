@@ -129,7 +129,7 @@ def schematic(params: WheelParams, theta: Optional[float] = None) -> Data:
 
 def com_paths(params: WheelParams, samples: int = 401) -> Data:
     """
-    CoM paths of Fig. 2 relative to the stance foot [m] (sec. III-C).
+    Return the CoM paths of Fig. 2 relative to the stance foot [m] (sec. III-C).
 
     ``path``: |theta| <= 1 (the linearization's range); ``stance``: the
     steady stance theta^+ .. theta^-.
@@ -311,7 +311,7 @@ def forming_condition(omega: float) -> Data:
 # ---------------------------------------------------------------------------
 
 def slow_start_rate(params: WheelParams, model: str) -> float:
-    """A start rate [rad/s] below theta_dot^+_eq that still passes mid-stance."""
+    """Return a start rate [rad/s] below theta_dot^+_eq that still passes mid-stance."""
     v_eq = theory.theta_dot_plus_eq(params, model)
     theta = params.theta_plus
     # Rate that just reaches upright from theta^+ < 0 (energy margin zero).
@@ -389,7 +389,7 @@ def t_star_vs_phi(omega: float, alphas: Sequence[float] = T_STAR_ALPHAS,
 
 
 def eigen_phi(alpha: float) -> Optional[float]:
-    """A slope [rad] where both models walk at ``alpha`` (None if none), for the estimates."""
+    """Return a slope [rad] where both models walk at ``alpha`` (None if none)."""
     lo = max(theory.phi_min(alpha, LINEAR), theory.phi_min(alpha, NONLINEAR))
     hi = min(theory.phi_max(alpha), 1.0 - alpha / 2.0)
     if not lo < hi:
@@ -403,7 +403,7 @@ def eigen_phi(alpha: float) -> Optional[float]:
 def eigenvalue_estimate(params: WheelParams, model: str,
                         perturbation: float = EIGEN_PERTURBATION) -> float:
     """
-    Simulated return-map eigenvalue Delta theta_dot^-_2 / Delta theta_dot^-_1 [-].
+    Estimate the eigenvalue Delta theta_dot^-_2 / Delta theta_dot^-_1 [-] by simulation.
 
     Start at theta^+ with theta_dot^+_eq (1 + perturbation); the exact
     recurrence (eq. 2.01) gives the ratio epsilon (v_1 + v_eq) / (v_2 + v_eq),
@@ -510,7 +510,7 @@ def figure_data(name: str, params: Optional[WheelParams] = None) -> Data:
 
 
 def unit(column: str) -> str:
-    """Unit of a data column (:data:`UNITS`; model-suffixed meta keys use their stem)."""
+    """Return the unit of a data column (:data:`UNITS`; model-suffixed keys use their stem)."""
     if column in UNITS:
         return UNITS[column]
     for suffix in ('_nonlinear', '_linear'):

@@ -1,0 +1,107 @@
+"""
+Shared matplotlib style of the static figures: palette, line/marker styles and helpers.
+
+One colour per meaning in every figure (:data:`PALETTE`): blue = nonlinear
+model (eq. 4.01), red = linearized model (eq. 4.015); closed forms are
+lines (:data:`THEORY`), simulation results open markers (:data:`MEASURED`).
+Legends go below the axes (:func:`legend_below`) so that they cover no data.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, Sequence
+
+import numpy as np
+
+PALETTE = {
+    'nonlinear': '#1f5fb4',    # blue: nonlinear model, eq. (4.01)
+    'linear': '#d1301f',       # red: linearized model, eq. (4.015)
+    'reference': '#4d4d4d',    # dark grey: guides (diagonals, rates, upright)
+    'mask': '#c8c8c8',         # light grey: no gait
+    'accent': '#e08a00',       # orange: highlighted example / swing leg
+}
+"""One colour per meaning, shared by every figure."""
+
+THEORY = {'linestyle': '-', 'linewidth': 1.6}
+"""Style of closed-form (theory) curves."""
+
+MEASURED = {'linestyle': 'none', 'marker': 'o', 'markersize': 5.0,
+            'markerfacecolor': 'none', 'markeredgewidth': 1.2}
+"""Style of values measured in simulations (open markers)."""
+
+LINEAR_MARKER = 's'
+"""Marker of the linear model's measured values (nonlinear: 'o'), so both stay visible."""
+
+MODEL_LABEL = {'nonlinear': 'nonlinear (eq. 4.01)', 'linear': 'linearized (eq. 4.015)'}
+
+
+def pyplot():
+    """Import pyplot on the Agg backend (no display)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    plt.rcParams.update({
+        'font.size': 9, 'axes.titlesize': 9, 'axes.labelsize': 9, 'legend.fontsize': 8,
+        'xtick.labelsize': 8, 'ytick.labelsize': 8, 'savefig.bbox': 'tight',
+        'savefig.pad_inches': 0.04, 'svg.fonttype': 'path', 'pdf.fonttype': 42,
+        'axes.grid': True, 'grid.alpha': 0.25, 'legend.framealpha': 0.9,
+        'mathtext.fontset': 'dejavusans'})
+    return plt
+
+
+def legend_below(fig, axes, ncol: int = 2, extra: Sequence = (), **kw) -> None:
+    """
+    One legend for ``axes`` (entries deduplicated by label) below the lowest axes.
+
+    Anchored 0.55 in below the axes' bottom (room for tick labels and the
+    x label), centred on them, so it never covers data.
+    """
+    handles, labels = [], []
+    axes = list(np.atleast_1d(axes))
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    for h in extra:
+        handles.append(h)
+        labels.append(h.get_label())
+    for ax in axes:
+        ax.apply_aspect()  # equal-aspect axes shrink: use their final box
+    boxes = [ax.get_position() for ax in axes]
+    bottom = min(b.y0 for b in boxes)
+    centre = 0.5 * (min(b.x0 for b in boxes) + max(b.x1 for b in boxes))
+    y = bottom - 0.55 / fig.get_figheight()
+    fig.legend(handles, labels, loc='upper center', bbox_to_anchor=(centre, y), ncol=ncol,
+               frameon=False, **kw)
+
+
+def hatch(ax, alpha: np.ndarray, phi: np.ndarray, mask: np.ndarray, hatch: str,
+          color: str = 'none', edge: str = '0.35') -> None:
+    """Hatch the (alpha, phi) cells where ``mask`` (unfilled: other masks show through)."""
+    import matplotlib as mpl
+    with mpl.rc_context({'hatch.color': edge, 'hatch.linewidth': 0.6}):
+        ax.contourf(alpha, phi, mask.T.astype(float), levels=[0.5, 1.5], colors=[color],
+                    hatches=[hatch])
+
+
+def masked(value: np.ndarray) -> np.ndarray:
+    """Mask the NaN cells of ``value`` (they show the background)."""
+    return np.ma.masked_invalid(value)
+
+
+def map_axes(ax, phi_hi: float) -> None:
+    """Set the alpha-phi map axes: 0 < alpha < pi/2, 0 < phi < ``phi_hi``, labels in rad."""
+    ax.set_xlim(0.0, math.pi / 2.0)
+    ax.set_ylim(0.0, phi_hi)
+    ax.set_xlabel(r'$\alpha$ [rad]')
+    ax.set_ylabel(r'$\phi$ [rad]')
+    ax.grid(False)
+
+
+def mask_patches(items: Sequence[tuple]) -> List:
+    """Return legend patches for masks: ``(face colour, hatch, label)`` each."""
+    from matplotlib.patches import Patch
+    return [Patch(facecolor=face, edgecolor='0.35', hatch=hatch, label=label)
+            for face, hatch, label in items]
