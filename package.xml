@@ -22,6 +22,7 @@
   <!-- System Python packages (rosdep keys) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <!-- pip-only Python packages: keys defined in rosdep/rimless_ros.yaml (register it
        with rosdep, see docs/INSTALL.md); exact pins in constraints/*.txt -->

@@ -4,6 +4,8 @@
 #     sudo tee /etc/ros/rosdep/sources.list.d/50-rimless_ros.list
 #   rosdep update
 # Versions tested: constraints/kilted.txt, constraints/jazzy.txt.
+# python3-numpy, python3-scipy and python3-matplotlib are rosdistro keys
+# (rosdep/python.yaml of ros/rosdistro) and are not redefined here.
 python3-rerun-sdk-pip:
   debian:
     pip:
