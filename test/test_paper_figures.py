@@ -373,6 +373,7 @@ def test_period_difference_map(data):
     np.testing.assert_allclose(rel[both], (g['t_nonlinear'] / g['t_star'] - 1.0)[both],
                                rtol=1e-12, atol=1e-15)
     assert np.all(np.isnan(rel[g['no_posture']]))
+    assert np.all(rel[both] > 0.0)  # the caption: the nonlinear period is the longer one
     # A few cells against independent quadratures of both stance times.
     rng = np.random.default_rng(7)
     i, j = np.nonzero(both & (g['phi'][None, :] < 0.6))

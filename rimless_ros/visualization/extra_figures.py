@@ -119,15 +119,18 @@ def draw_eigenvalues(plt, data: fd.Data):
 
 def draw_period_difference(plt, data: fd.Data, example: tuple):
     """Map of the relative difference of the nonlinear exact period and the linear T*."""
-    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.colors import BoundaryNorm
     g, c = data['grid'], data['curves']
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     pct = 100.0 * masked(g['relative_difference']).T
-    levels = np.array([-10, -5, -2, -1, -0.5, 0, 0.5, 1, 2, 5, 10, 20, 40])
-    cf = ax.contourf(g['alpha'], g['phi'], pct, levels=levels, cmap='RdBu_r',
-                     norm=TwoSlopeNorm(vcenter=0.0, vmin=-10.0, vmax=40.0), extend='both')
+    # Positive wherever both periods exist (the nonlinear period is the longer one):
+    # a sequential scale with finer steps near 0.
+    levels = np.array([0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 40.0])
+    cmap = plt.get_cmap('YlOrRd')
+    cf = ax.contourf(g['alpha'], g['phi'], pct, levels=levels, cmap=cmap,
+                     norm=BoundaryNorm(levels, cmap.N, extend='max'), extend='max')
     cf.set_rasterized(True)
-    cs = ax.contour(g['alpha'], g['phi'], pct, levels=[-5, -1, 0, 1, 5, 20], colors='k',
+    cs = ax.contour(g['alpha'], g['phi'], pct, levels=[0.5, 1, 2, 5, 10, 20], colors='k',
                     linewidths=0.6)
     ax.clabel(cs, fmt='%g %%', fontsize=7)
     either = ~np.isfinite(g['relative_difference']) & ~g['no_posture']
@@ -143,8 +146,8 @@ def draw_period_difference(plt, data: fd.Data, example: tuple):
     ax.plot(*example, marker='*', color=PALETTE['accent'], markersize=12,
             markeredgecolor='k', linestyle='none', label='paper example')
     map_axes(ax, 1.0)
-    fig.colorbar(cf, ax=ax, label=r'(nonlinear exact period $-$ linear $T^*$) / '
-                 r'linear $T^*$ [%]', pad=0.02)
+    fig.colorbar(cf, ax=ax, ticks=levels, format='%g', pad=0.02,
+                 label=r'(nonlinear exact period $-$ linear $T^*$) / linear $T^*$ [%]')
     handles = mask_patches([
         (PALETTE['mask'], '', r'no gait of a model: $\phi \leq$ its $\phi_{\min}$'),
         ('white', '////', r'no posture: $\alpha/2 + \phi \geq \pi/2$')])

@@ -70,9 +70,9 @@ CAPTIONS: Dict[str, str] = {
     'eigenvalue_vs_alpha': 'Return-map eigenvalue cos^2(alpha) (eq. 4.13) and estimates '
                            'Delta theta_dot^-_2 / Delta theta_dot^-_1 from perturbed '
                            'simulations (relative perturbation 1e-5).',
-    'period_difference_map': '(nonlinear exact period - linear T*) / linear T*; grey: no gait '
-                             'of at least one model; hatched: alpha/2 + phi >= pi/2, '
-                             'no posture.',
+    'period_difference_map': '(nonlinear exact period - linear T*) / linear T*, positive '
+                             'everywhere; grey: phi <= phi_min of at least one model (no '
+                             'gait); hatched: alpha/2 + phi >= pi/2, no posture.',
     'q_bar_comparison': 'Q_bar of the linear gait by eq. (4.07) (with T*) and by eq. (4.12) '
                         '(theta_dot^+_eq / theta_dot^-_eq = cos(alpha)); lower panel: '
                         'their difference.',
