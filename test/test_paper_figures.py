@@ -108,6 +108,19 @@ def test_bad_formats_and_out_are_one_line_errors(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == [afile]
 
 
+def test_run_for_the_cli(tmp_path):
+    """run(args) does nothing without --out and raises ParameterError on bad input."""
+    import argparse
+    from rimless_ros.core.params import ParameterError
+    assert pf.run(argparse.Namespace(out=None, formats='bad')) == 0
+    with pytest.raises(ParameterError, match='--formats'):
+        pf.run(argparse.Namespace(out=str(tmp_path), formats='png,gif'))
+    parser = argparse.ArgumentParser()
+    pf.configure_parser(parser, required=False)
+    args = parser.parse_args([])
+    assert args.out is None and args.formats == 'pdf,svg,png'
+
+
 # ---------------------------------------------------------------------------
 # the paper's figures
 # ---------------------------------------------------------------------------

@@ -418,32 +418,40 @@ def write_figures(out_dir: str, formats: Sequence[str] = FORMATS,
     return out
 
 
-def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Add the options of ``rimless figures --out DIR``."""
-    parser.add_argument('--out', required=True, metavar='DIR',
-                        help='output directory for PDF/SVG/PNG figures and their data')
+def configure_parser(parser: argparse.ArgumentParser, required: bool = True) -> None:
+    """
+    Add the options of ``rimless figures --out DIR [--formats pdf,svg,png]``.
+
+    ``required=False`` when the parser also offers the Rerun recording
+    (``--rrd``); :func:`run` then does nothing without ``--out``.
+    """
+    parser.add_argument('--out', required=required, default=None, metavar='DIR',
+                        help='write the static figures (PDF/SVG/PNG) and their data '
+                             '(CSV/npz) into DIR (created if missing)')
     parser.add_argument('--formats', default=','.join(FORMATS),
-                        help=f'comma-separated image formats ({",".join(FORMATS)})')
+                        help=f'comma-separated image formats of --out ({",".join(FORMATS)})')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Write the figures; a bad value gives a one-line message and exit status 2."""
+    """
+    Write the figures of ``args.out`` (nothing if None); return 0.
+
+    Bad input raises ParameterError with a one-line message naming the value
+    (``rimless`` prints it and exits 2), before anything is written.
+    """
+    if args.out is None:
+        return 0
     formats = tuple(f.strip() for f in str(args.formats).split(',') if f.strip())
     try:
         check_formats(formats)
     except ParameterError as exc:
-        print(f'rimless figures: error: --formats: {exc}', file=sys.stderr)
-        return 2
+        raise ParameterError(f'--formats: {exc}') from None
     if os.path.exists(args.out) and not os.path.isdir(args.out):
-        print(f'rimless figures: error: --out is not a directory: {args.out!r}',
-              file=sys.stderr)
-        return 2
+        raise ParameterError(f'--out is not a directory: {args.out!r}')
     try:
         write_figures(args.out, formats, progress=print)
     except OSError as exc:
-        print(f'rimless figures: error: --out {args.out!r}: {exc.strerror or exc}',
-              file=sys.stderr)
-        return 2
+        raise ParameterError(f'--out {args.out!r}: {exc.strerror or exc}') from None
     return 0
 
 
@@ -451,7 +459,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point: ``python -m rimless_ros.visualization.paper_figures --out DIR``."""
     parser = argparse.ArgumentParser(prog='rimless figures', description=__doc__.split('\n')[1])
     configure_parser(parser)
-    return run(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ParameterError as exc:
+        print(f'rimless figures: error: {exc}', file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':
