@@ -44,7 +44,7 @@ def draw_cobweb(plt, data: fd.Data, alpha: float):
         k_eq = float(data['meta'][f'k_eq_{model}'][0])
         ax.plot([k_eq], [k_eq], marker='*', color='k', markersize=10, linestyle='none',
                 label=r'$K^-_{\rm eq} = \Delta E / (1 - \cos^2\alpha)$ (eq. 2.03)')
-        ax.set_title(MODEL_LABEL[model])
+        ax.set_title(MODEL_LABEL[model], color=PALETTE[model])
         ax.set_xlabel(r'$K^-_i$ [J]')
         ax.set_aspect('equal')
     axes[0].set_ylabel(r'$K^-_{i+1}$ [J]')
@@ -52,7 +52,7 @@ def draw_cobweb(plt, data: fd.Data, alpha: float):
     axes[0].set_ylim(0.0, float(m['k_grid'][-1]))
     fig.suptitle(rf'Return map of the pre-impact kinetic energy, $\alpha = \pi/6$, '
                  rf'$\cos^2\alpha$ = {math.cos(alpha) ** 2:.3f}')
-    legend_below(fig, axes, ncol=2)
+    legend_below(fig, axes, ncol=2, neutral=True)
     return fig
 
 

@@ -30,6 +30,9 @@ MEASURED = {'linestyle': 'none', 'marker': 'o', 'markersize': 5.0,
             'markerfacecolor': 'none', 'markeredgewidth': 1.2}
 """Style of values measured in simulations (open markers)."""
 
+NEUTRAL = '#333333'
+"""Colour of model-independent legend entries (see :func:`legend_below`)."""
+
 LINEAR_MARKER = 's'
 """Marker of the linear model's measured values (nonlinear: 'o'), so both stay visible."""
 
@@ -50,19 +53,36 @@ def pyplot():
     return plt
 
 
-def legend_below(fig, axes, ncol: int = 2, extra: Sequence = (), **kw) -> None:
+def _neutral(handle):
+    """Return a dark-grey copy of a line/marker legend handle (same styles)."""
+    from matplotlib.lines import Line2D
+    if not isinstance(handle, Line2D):
+        return handle
+    face = handle.get_markerfacecolor()
+    hollow = isinstance(face, str) and face == 'none'
+    return Line2D([], [], color=NEUTRAL, linestyle=handle.get_linestyle(),
+                  linewidth=handle.get_linewidth(), marker=handle.get_marker(),
+                  markersize=handle.get_markersize(),
+                  markeredgewidth=handle.get_markeredgewidth(),
+                  markerfacecolor='none' if hollow else NEUTRAL, markeredgecolor=NEUTRAL)
+
+
+def legend_below(fig, axes, ncol: int = 2, extra: Sequence = (), neutral: bool = False,
+                 **kw) -> None:
     """
     One legend for ``axes`` (entries deduplicated by label) below the lowest axes.
 
     Anchored 0.55 in below the axes' bottom (room for tick labels and the
-    x label), centred on them, so it never covers data.
+    x label), centred on them, so it never covers data.  ``neutral``: draw the
+    entries in dark grey, for panels of one model each whose colour is given
+    by the panel title (so that a blue entry never stands for the red model).
     """
     handles, labels = [], []
     axes = list(np.atleast_1d(axes))
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             if lab not in labels:
-                handles.append(h)
+                handles.append(_neutral(h) if neutral else h)
                 labels.append(lab)
     for h in extra:
         handles.append(h)

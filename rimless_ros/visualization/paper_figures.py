@@ -97,8 +97,8 @@ def draw_schematic(plt, data: fd.Data):
     # The slope through the stance foot (origin), falling downhill (+x).
     xs = np.array([-1.3, 1.9]) * ell
     ax.plot(xs, -np.tan(phi) * xs, color='k', linewidth=1.2)
-    ax.fill_between(xs, -np.tan(phi) * xs, -np.tan(phi) * xs - 0.12 * ell, color='0.88',
-                    hatch='////', edgecolor='0.6', linewidth=0.0)
+    ax.fill_between(xs, -np.tan(phi) * xs, -np.tan(phi) * xs - 0.12 * ell, facecolor='0.93',
+                    hatch='////', edgecolor='0.45', linewidth=0.0)
     # Spokes: others thin, stance leg and swing leg thick.
     for k, foot in enumerate(feet):
         if k in (0, 1):
@@ -134,14 +134,14 @@ def draw_schematic(plt, data: fd.Data):
     am = math.radians(0.5 * (a0 + a1))
     ax.annotate(r'$\alpha$', hub + 1.25 * ra * np.array([math.cos(am), math.sin(am)]),
                 ha='center', va='center', fontsize=12)
-    # phi: between the horizontal and the slope, downhill of the swing foot.
-    p0 = np.array([1.45 * ell, -np.tan(phi) * 1.45 * ell])
-    ax.plot([p0[0] - 0.55 * ell, p0[0] + 0.1 * ell], [p0[1], p0[1]],
-            color=PALETTE['reference'], linestyle='--', linewidth=0.9)
-    rp = 0.45 * ell
-    ax.add_patch(Arc(p0, 2 * rp, 2 * rp, theta1=180.0 - math.degrees(phi), theta2=180.0,
-                     color='k', linewidth=1.0))
-    ax.annotate(r'$\phi$', p0 + np.array([-rp - 0.09 * ell, -0.03 * ell]), ha='center',
+    # phi: between the horizontal (dashed, to the right) and the slope, above the ground.
+    p0 = np.array([0.75 * ell, -np.tan(phi) * 0.75 * ell])
+    rp = 0.6 * ell
+    ax.plot([p0[0], p0[0] + rp + 0.35 * ell], [p0[1], p0[1]], color=PALETTE['reference'],
+            linestyle='--', linewidth=0.9)
+    ax.add_patch(Arc(p0, 2 * rp, 2 * rp, theta1=-math.degrees(phi), theta2=0.0, color='k',
+                     linewidth=1.2))
+    ax.annotate(r'$\phi$', p0 + np.array([rp + 0.05 * ell, -0.045 * ell]), ha='left',
                 va='center', fontsize=12)
     # g: gravity arrow.
     g0 = np.array([-1.0 * ell, 1.05 * ell])
@@ -244,11 +244,11 @@ def draw_state_errors(plt, data: fd.Data, cos_alpha: float):
         ax.semilogy(i, ref, color=PALETTE['reference'], linewidth=1.0,
                     label=r'$\cos\alpha$ per phase, $\cos^2\alpha$ per step (eqs. 2.13, '
                     '4.12, 4.13)')
-        ax.set_title(MODEL_LABEL[model])
+        ax.set_title(MODEL_LABEL[model], color=PALETTE[model])
         ax.set_xlabel('step $i$')
     axes[0].set_ylabel(r'$|\Delta\dot\theta|$ [rad/s]')
     fig.suptitle('Fig. 5: state errors against the step number', y=1.02)
-    legend_below(fig, axes, ncol=2)
+    legend_below(fig, axes, ncol=2, neutral=True)
     return fig
 
 
