@@ -22,13 +22,13 @@
   <!-- System Python packages (rosdep keys) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <!-- pip-only Python packages: keys defined in rosdep/rimless_ros.yaml (register it
        with rosdep, see docs/INSTALL.md); exact pins in constraints/*.txt -->
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

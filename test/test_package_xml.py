@@ -10,9 +10,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 RUN_DEPS = (
     'rclpy', 'std_msgs', 'sensor_msgs', 'rosgraph_msgs', 'std_srvs',
-    'rcl_interfaces', 'diagnostic_msgs', 'python3-numpy', 'python3-scipy',
+    'rcl_interfaces', 'diagnostic_msgs', 'python3-numpy', 'python3-scipy', 'python3-tqdm',
     'python3-rerun-sdk-pip', 'python3-rosbags-pip', 'python3-mcap-pip',
-    'python3-mcap-ros2-support-pip',
 )
 TEST_DEPS = ('ament_flake8', 'ament_pep257', 'python3-pytest', 'python3-hypothesis')
 CONSOLE_SCRIPTS = (
