@@ -31,7 +31,10 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
+from rimless_ros.cli.args import (CommandError, finite_float, format_table, positive_int,
+                                  print_json, UsageError)
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
+from rimless_ros.cli.progress import progress_bar
 from rimless_ros.core.hybrid import AT_REST, FLIGHT
 from rimless_ros.core.params import MODELS, ParameterError, WheelParams
 from rimless_ros.ros import topics
@@ -43,8 +46,8 @@ STALL_TIMEOUT = 30.0
 """Seconds without a new impact after which the demo gives up."""
 
 
-class DemoError(Exception):
-    """A failure reported as one line with a non-zero exit status."""
+class DemoError(CommandError):
+    """A failure of the run, reported as one line with exit status 1."""
 
 
 def _change(text: str) -> Tuple[int, float, float]:
@@ -64,7 +67,6 @@ def _change(text: str) -> Tuple[int, float, float]:
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Add the ``rimless demo`` options."""
-    from rimless_ros.cli.main import finite_float, positive_int
     parser.add_argument('--steps', type=positive_int, default=50,
                         help='impacts to simulate (50)')
     parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
@@ -85,7 +87,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
     """Check every parameter set up front (one-line errors, nothing started)."""
-    from rimless_ros.cli.main import UsageError
     WheelParams(alpha=args.alpha, phi=args.phi)
     if args.real_time_factor < 0.0:
         raise UsageError(f'--real-time-factor must be >= 0, got {args.real_time_factor!r}')
@@ -101,7 +102,12 @@ def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; return the exit status (0 ok or interrupted, 1 failure)."""
+    """
+    Run the demo; return the exit status (0: done or interrupted by Ctrl-C).
+
+    A failure raises :class:`DemoError` (exit status 1 through
+    :func:`rimless_ros.cli.args.report_errors`), after the children are stopped.
+    """
     changes = _validate(args)
     interrupt = _Interrupt()
     previous_int = signal.signal(signal.SIGINT, interrupt)
@@ -110,9 +116,6 @@ def run(args: argparse.Namespace) -> int:
     try:
         children = _start_children(args, _hold_step(args, changes))
         result = _follow(args, changes, children)
-    except DemoError as exc:
-        sys.stderr.write(f'rimless demo: error: {exc}\n')
-        return 1
     except KeyboardInterrupt:
         # Ctrl-C is a normal way to end the demo: children stopped, status 0.
         sys.stderr.write('\nrimless demo: interrupted, nodes stopped\n')
@@ -129,7 +132,6 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGINT, previous_int)
     segments, status = result
     if args.json:
-        from rimless_ros.cli.main import print_json
         print_json({'steps': args.steps, 'status': status.get('status', 'walking'),
                     'reason': status.get('reason', ''), 'segments': segments})
     else:
@@ -300,15 +302,14 @@ class _Driver:
         self._spin_until(future.done, DISCOVERY_TIMEOUT, f'the answer of {what}')
         return future.result()
 
-    def _progress(self, final: bool = False) -> None:
+    def _progress(self, bar: Any) -> None:
+        """Show the step reached and the analyzer's latest estimates on ``bar``."""
         s = self.last_summary
         eig = s.get('eigenvalue_est') or s.get('eigenvalue_secant') or '-'
-        text = (f'\rstep {self.last_step}/{self.args.steps}  alpha {s.get("alpha", "-")[:8]}  '
-                f'theta_dot^- {s.get("theta_dot_minus", "-")[:10]}  eigenvalue {eig[:10]}  '
-                f'(theory {s.get("eigenvalue_theory", "-")[:10]})')
-        if sys.stderr.isatty() or final:
-            sys.stderr.write(text + ('\n' if final else ''))
-            sys.stderr.flush()
+        bar.set_postfix_str(f'alpha {s.get("alpha", "-")[:8]}  theta_dot^- '
+                            f'{s.get("theta_dot_minus", "-")[:10]}  eigenvalue {eig[:10]}  '
+                            f'(theory {s.get("eigenvalue_theory", "-")[:10]})', refresh=False)
+        bar.update(min(self.last_step, self.args.steps) - bar.n)
 
     # -- the run -----------------------------------------------------------
     def run(self) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
@@ -318,6 +319,14 @@ class _Driver:
                          and self.summary.service_is_ready() and self.pause.service_is_ready(),
                          DISCOVERY_TIMEOUT, 'the simulator and the analyzer to start')
         self._call(self.pause, self.setbool_type.Request(data=False), '/simulator/pause')
+        with progress_bar('demo', total=self.args.steps, unit='step') as bar:
+            self._walk(bar)
+            segments = self._wait_for_analysis()
+            self._progress(bar)
+        return segments, (self.status if self.terminal() else {})
+
+    def _walk(self, bar: Any) -> None:
+        """Follow the impacts up to --steps (or rest/flight), applying the --change requests."""
         shown = -1
         while self.last_step < self.args.steps:
             self._spin_until(lambda: self.last_step != shown or self._stalled()
@@ -333,10 +342,7 @@ class _Driver:
             while self.changes and self.last_step >= self.changes[0][0]:
                 step, params = self.changes.pop(0)
                 self._apply(step, params, _hold_step(self.args, self.changes))
-            self._progress()
-        segments = self._wait_for_analysis()
-        self._progress(final=True)
-        return segments, (self.status if self.terminal() else {})
+            self._progress(bar)
 
     def _stalled(self) -> bool:
         return time.monotonic() - self.last_impact_wall > STALL_TIMEOUT
@@ -395,7 +401,6 @@ def _measured(seg: Dict[str, Any], keys: Sequence[str]) -> Optional[float]:
 
 def format_segments(segments: Sequence[Dict[str, Any]]) -> str:
     """Return the theory-vs-measured table, one block per parameter segment."""
-    from rimless_ros.cli.main import format_table
     blocks = []
     for seg in segments:
         rows = []

@@ -8,128 +8,32 @@ Subcommands::
                      [--theta-dot0 V] [--json]
     rimless sweep    --out FILE.csv|FILE.npz [grid options] [--json]
     rimless demo     ...   (ROS 2: simulator + analyzer, see rimless_ros.cli.demo)
-    rimless figures  ...   (the paper's figures in Rerun,
-                            see rimless_ros.visualization.paper_recording)
-    rimless record   ...   (rosbag2/MCAP recording, see rimless_ros.cli.bags)
-    rimless replay   ...   (offline analysis of a bag into Rerun, see rimless_ros.cli.bags)
+    rimless figures  ...   (the paper's figures in Rerun, see rimless_ros.cli.figures)
+    rimless record   ...   (rosbag2/MCAP recording, see rimless_ros.cli.record)
+    rimless replay   ...   (offline analysis of a bag into Rerun, see rimless_ros.cli.replay)
 
-Bad arguments exit with status 2 and a one-line message on stderr; no
-traceback is ever shown.  JSON output has the documented keys (README) and
-uses ``null`` for quantities that do not exist.
+The last four live in their own modules, imported only when they run.  Bad
+arguments exit with status 2 and a one-line message on stderr; no traceback
+is ever shown (:func:`rimless_ros.cli.args.report_errors`).  JSON output
+has the documented keys (README) and uses ``null`` for quantities that do
+not exist.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import math
 import os
 import sys
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from types import ModuleType
+from typing import Any, Dict, Iterable, List, Optional, Sequence
 
-from rimless_ros.core.params import MODELS, ParameterError, WheelParams
-
-
-class UsageError(Exception):
-    """Bad command-line input; reported as one line with exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line and exit with status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        """Print ``prog: error: message`` and exit 2 (no usage block)."""
-        sys.stderr.write(f'{self.prog}: error: {message}\n')
-        sys.exit(2)
-
-
-def finite_float(text: str) -> float:
-    """Argparse type: a finite float."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    """Argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}')
-    return value
-
-
-def positive_int(text: str) -> int:
-    """Argparse type: an integer >= 1."""
-    value = non_negative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
-    return value
-
-
-def add_physics_arguments(parser: argparse.ArgumentParser, slope: bool = True) -> None:
-    """Add --alpha/--phi (required) and --mass/--leg-length/--gravity (SI units)."""
-    if slope:
-        parser.add_argument('--alpha', type=finite_float, required=True,
-                            help='angle between adjacent legs [rad], in (0, pi/2)')
-        parser.add_argument('--phi', type=finite_float, required=True,
-                            help='slope [rad], |phi| < pi/2 - alpha/2')
-    parser.add_argument('--mass', type=finite_float, default=1.0, help='mass m [kg] (1)')
-    parser.add_argument('--leg-length', type=finite_float, default=1.0,
-                        help='leg length l [m] (1)')
-    parser.add_argument('--gravity', type=finite_float, default=9.81,
-                        help='gravity g [m/s^2] (9.81)')
-
-
-def params_from_args(args: argparse.Namespace) -> WheelParams:
-    """Build validated :class:`WheelParams` from parsed arguments."""
-    return WheelParams(alpha=args.alpha, phi=args.phi, mass=args.mass,
-                       leg_length=args.leg_length, gravity=args.gravity)
-
-
-def json_ready(value: Any) -> Any:
-    """Convert numpy scalars and non-finite floats (-> None) for strict JSON."""
-    if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if hasattr(value, 'item') and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def print_json(obj: Any) -> None:
-    """Write ``obj`` as strict JSON (no NaN) to stdout."""
-    json.dump(json_ready(obj), sys.stdout, indent=2, allow_nan=False)
-    sys.stdout.write('\n')
-
-
-def _fmt(value: Any) -> str:
-    if value is None:
-        return '-'
-    if isinstance(value, bool):
-        return 'yes' if value else 'no'
-    if isinstance(value, float):
-        return f'{value:.10g}'
-    return str(value)
-
-
-def format_table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> str:
-    """Plain aligned text table."""
-    cells = [[str(h) for h in header]] + [[_fmt(c) for c in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    lines = ['  '.join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]
-    lines.insert(1, '  '.join('-' * w for w in widths))
-    return '\n'.join(lines)
+from rimless_ros.cli.args import (add_physics_arguments, finite_float, format_table,
+                                  format_value, non_negative_int, params_from_args, Parser,
+                                  positive_int, print_json, report_errors, UsageError)
+from rimless_ros.core.params import MODELS, WheelParams
+from rimless_ros.core.reporting import dumps, missing_dependency, one_line
 
 
 # ---------------------------------------------------------------------------
@@ -215,18 +119,6 @@ SWEEP_FIELDS = ('phi_min_linear', 'phi_min_nonlinear', 'phi_max', 'F', 't_star',
                 't_nonlinear', 'walks_linear', 'walks_nonlinear')
 
 
-def _progress(done: int, total: int, stream=None) -> None:
-    stream = stream or sys.stderr
-    if not stream.isatty() and done not in (total,) and done % max(1, total // 10):
-        return
-    width = 30
-    filled = int(width * done / total)
-    stream.write(f'\rsweep [{"#" * filled}{"." * (width - filled)}] {done}/{total} rows')
-    if done == total:
-        stream.write('\n')
-    stream.flush()
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``rimless sweep``: maps of T*, the nonlinear period and gait existence."""
     import numpy as np
@@ -255,11 +147,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     phi = np.linspace(args.phi_min, args.phi_max, args.phi_n)
     chunks: List[Dict[str, Any]] = []
     rows_per_chunk = max(1, 200_000 // max(1, args.phi_n))
-    show = not args.quiet
-    for start in range(0, len(alpha), rows_per_chunk):
-        chunks.append(theory.sweep(alpha[start:start + rows_per_chunk], phi, omega))
-        if show:
-            _progress(min(len(alpha), start + rows_per_chunk), len(alpha))
+    from rimless_ros.cli.progress import progress_bar
+    with progress_bar('sweep', total=len(alpha), unit='row', enabled=not args.quiet) as bar:
+        for start in range(0, len(alpha), rows_per_chunk):
+            chunk = theory.sweep(alpha[start:start + rows_per_chunk], phi, omega)
+            chunks.append(chunk)
+            bar.update(len(chunk['phi_max']))
     maps = {key: np.concatenate([c[key] for c in chunks]) for key in SWEEP_FIELDS}
     summary = sweep_summary(alpha, phi, maps)
     summary.update(out=out, omega=omega, gravity=args.gravity, leg_length=args.leg_length)
@@ -267,7 +160,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if out.endswith('.npz'):
             np.savez_compressed(out, alpha=alpha, phi=phi, **maps)
             with open(out[:-4] + '.json', 'w') as fh:
-                json.dump(json_ready(summary), fh, indent=2, allow_nan=False)
+                fh.write(dumps(summary, indent=2))
         else:
             _write_sweep_csv(out, alpha, phi, maps)
     except OSError as exc:
@@ -277,7 +170,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     else:
         print(f'wrote {out}: {len(alpha)} x {len(phi)} grid')
         for key, value in summary.items():
-            print(f'  {key}: {_fmt(value)}')
+            print(f'  {key}: {format_value(value)}')
     return 0
 
 
@@ -322,24 +215,32 @@ def _write_sweep_csv(path: str, alpha: Any, phi: Any, maps: Dict[str, Any]) -> N
 # parser and dispatch
 # ---------------------------------------------------------------------------
 
-# Subcommands that live in their own modules, imported lazily:
-# name -> (module, configure_parser(parser) attribute, run(args) -> int attribute, help).
+# Subcommands that live in their own modules, imported only when they run (so
+# that ``rimless --help`` and ``rimless theory`` load neither rclpy nor rerun):
+# name -> (module with configure_parser(parser) and run(args) -> int, help).
 EXTERNAL_COMMANDS = {
-    'demo': ('rimless_ros.cli.demo', 'configure_parser', 'run',
+    'demo': ('rimless_ros.cli.demo',
              'run both ROS 2 nodes and show theory next to measurement'),
-    'figures': ('rimless_ros.visualization.paper_recording', 'configure_parser', 'run',
-                "the paper's figures as a Rerun recording"),
-    'record': ('rimless_ros.cli.bags', 'configure_record_parser', 'run_record',
+    'figures': ('rimless_ros.cli.figures', "the paper's figures as a Rerun recording"),
+    'record': ('rimless_ros.cli.record',
                'record the simulator topics to a rosbag2 (MCAP) bag'),
-    'replay': ('rimless_ros.cli.bags', 'configure_replay_parser', 'run_replay',
+    'replay': ('rimless_ros.cli.replay',
                'analyze a recorded bag offline into a Rerun recording'),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the ``rimless`` argument parser."""
-    parser = _Parser(prog='rimless', description=__doc__.split('\n')[0])
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+def build_parser(configure: Optional[Iterable[str]] = None) -> argparse.ArgumentParser:
+    """
+    Build the ``rimless`` argument parser.
+
+    ``configure`` names the :data:`EXTERNAL_COMMANDS` whose module is imported
+    to add its options (None = all of them); the others are listed with their
+    help only.  Raises :class:`UsageError` if such a module needs a
+    third-party package that is not installed.
+    """
+    wanted = set(EXTERNAL_COMMANDS if configure is None else configure)
+    parser = Parser(prog='rimless', description=__doc__.split('\n')[0])
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=Parser)
     sub.required = True
 
     p = sub.add_parser('theory', help="the paper's closed forms (both models)")
@@ -374,56 +275,51 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='summary as JSON')
     p.set_defaults(func=cmd_sweep)
 
-    for name, (module, configure_attr, run_attr, help_text) in EXTERNAL_COMMANDS.items():
+    for name, (module_name, help_text) in EXTERNAL_COMMANDS.items():
         p = sub.add_parser(name, help=help_text)
-        p.set_defaults(module=module, run_attr=run_attr, command=name)
-        configure = _external(module, configure_attr)
-        if configure is not None:
-            configure(p)
+        if name in wanted:
+            module = load_command(name)
+            module.configure_parser(p)
+            p.set_defaults(func=module.run)
     return parser
 
 
-def _one_line(text: str) -> str:
-    """Return the first line of ``text`` (messages stay one line)."""
-    return text.strip().splitlines()[0] if text.strip() else ''
+def load_command(name: str) -> ModuleType:
+    """
+    Import the module of subcommand ``name`` (:data:`EXTERNAL_COMMANDS`).
 
-
-def _external(module: str, attr: str) -> Optional[Callable[..., Any]]:
+    A missing third-party package (rclpy, rerun, rosbags, ...) is a
+    :class:`UsageError` "not available in this install"; an ImportError of a
+    ``rimless_ros`` module is a bug and propagates as such.
+    """
+    module_name = EXTERNAL_COMMANDS[name][0]
     try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError):
-        return None
+        return importlib.import_module(module_name)
+    except ImportError as exc:
+        if not missing_dependency(exc):
+            raise
+        raise UsageError(f'the {name!r} command is not available in this install '
+                         f'({module_name}: {one_line(exc)})') from None
+
+
+def _command_in(argv: Sequence[str]) -> Optional[str]:
+    """Return the subcommand named in ``argv`` (the first non-option word), if any."""
+    for word in argv:
+        if not word.startswith('-'):
+            return word
+    return None
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``rimless``; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        if hasattr(args, 'func'):
-            return int(args.func(args))
-        run = _external(args.module, args.run_attr)
-        if run is None:
-            raise UsageError(f'the {args.command!r} command is not available in this install '
-                             f'(module {args.module} failed to import)')
-        return int(run(args))
-    except (ParameterError, UsageError) as exc:
-        sys.stderr.write(f'rimless {args.command}: error: {exc}\n')
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f'rimless {args.command}: interrupted\n')
-        return 130
-    except BrokenPipeError:
-        return 0
-    except OSError as exc:
-        # A file or device problem the command did not foresee: say which.
-        where = f' ({exc.filename})' if getattr(exc, 'filename', None) else ''
-        sys.stderr.write(f'rimless {args.command}: error: {exc.strerror or exc}{where}\n')
-        return 1
-    except Exception as exc:  # noqa: B902 - last resort: one line, never a traceback
-        sys.stderr.write(f'rimless {args.command}: internal error: {type(exc).__name__}: '
-                         f'{_one_line(str(exc))} (please report it)\n')
-        return 1
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = _command_in(argv)
+    configure = [command] if command in EXTERNAL_COMMANDS else []
+
+    def run() -> int:
+        args = build_parser(configure).parse_args(argv)
+        return int(args.func(args))
+    return report_errors(command or 'rimless', run)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,98 @@
+"""
+``rimless figures --rrd paper.rrd [--png DIR]``: the paper's figures as a Rerun recording.
+
+The figures themselves are :mod:`rimless_ros.visualization.paper_recording`
+(imported when the command runs); this module checks the options (one-line
+errors, exit status 2) and writes the recording and the screenshots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+
+from rimless_ros.cli.args import finite_float, positive_int, UsageError
+from rimless_ros.core import theory
+from rimless_ros.core.params import WheelParams
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``rimless figures`` options."""
+    parser.add_argument('--rrd', required=True, help='output .rrd recording')
+    parser.add_argument('--png', default=None, metavar='DIR',
+                        help='also write one headless screenshot per figure into DIR')
+    parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
+                        help='angle between legs [rad] (pi/6; the paper does not state it)')
+    parser.add_argument('--phi', type=finite_float, default=0.10,
+                        help="slope [rad] (0.10, the paper's example)")
+    parser.add_argument('--steps', type=positive_int, default=30,
+                        help='steps of the fast start of Figs. 4-5 (30)')
+    parser.add_argument('--grid', type=positive_int, default=120,
+                        help='grid resolution of Figs. 6-7 and the forming map (120)')
+    parser.add_argument('--window-size', default='1600x1000',
+                        help='screenshot size in points, WIDTHxHEIGHT (1600x1000)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
+    from rimless_ros.visualization.paper_recording import (check_unshare, FIGURES, screenshot,
+                                                           ScreenshotError, write_recording)
+    from rimless_ros.visualization.rerun_logger import check_rrd_path, RecordingPathError
+    params = WheelParams(alpha=args.alpha, phi=args.phi)
+    for model_name in ('linear', 'nonlinear'):
+        if not theory.walks(params, model_name):
+            raise UsageError(f'the {model_name} model has no steady gait at alpha = '
+                             f'{args.alpha:g} rad, phi = {args.phi:g} rad; choose phi in '
+                             f'({theory.phi_min(args.alpha, "nonlinear"):.4g}, '
+                             f'{theory.phi_max(args.alpha):.4g}) rad')
+    if not 2 <= args.steps <= 1000:
+        raise UsageError(f'--steps must be in [2, 1000], got {args.steps}')
+    if not 4 <= args.grid <= 1000:
+        raise UsageError(f'--grid must be in [4, 1000], got {args.grid}')
+    rrd = args.rrd
+    if not rrd.endswith('.rrd'):
+        raise UsageError(f'--rrd must end in .rrd, got {rrd!r}')
+    parent = os.path.dirname(os.path.abspath(rrd))
+    if not os.path.isdir(parent):
+        raise UsageError(f'--rrd directory does not exist: {parent!r}')
+    try:
+        check_rrd_path(rrd)  # a directory, an unwritable parent or file
+    except RecordingPathError as exc:
+        raise UsageError(f'--rrd: {exc}') from None
+    size = str(args.window_size)
+    parts = size.split('x')
+    if len(parts) != 2 or not all(p.isdigit() and 100 <= int(p) <= 8000 for p in parts):
+        raise UsageError(f'--window-size must be WIDTHxHEIGHT with 100..8000 each, got {size!r}')
+    if args.png is not None:
+        if not os.path.isdir(args.png):
+            raise UsageError(f'--png directory does not exist: {args.png!r}')
+        try:
+            check_unshare()
+        except ScreenshotError as exc:
+            raise UsageError(str(exc)) from None
+    try:
+        write_recording(rrd, params, args.steps, args.grid)
+    except (RecordingPathError, OSError) as exc:
+        raise UsageError(f'--rrd: {exc}') from None
+    print(f'wrote {rrd}: {", ".join(FIGURES)} (alpha = {params.alpha:.6g} rad, '
+          f'phi = {params.phi:.6g} rad)')
+    if args.png is None:
+        return 0
+    with tempfile.TemporaryDirectory(prefix='rimless-figures-') as tmp:
+        jobs = [(name, (name,)) for name in FIGURES] + [('all', FIGURES)]
+        for name, which in jobs:
+            part = os.path.join(tmp, f'{name}.rrd')
+            try:
+                write_recording(part, params, args.steps, args.grid, which,
+                                application_id=f'rimless_ros_figures_{name}')
+            except (RecordingPathError, OSError) as exc:
+                raise UsageError(f'screenshot recording: {exc}') from None
+            png = os.path.join(args.png, f'{name}.png')
+            try:
+                screenshot(part, png, size)
+            except ScreenshotError as exc:
+                raise UsageError(str(exc)) from None
+            print(f'wrote {png}')
+    return 0
