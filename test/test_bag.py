@@ -1,5 +1,5 @@
 """
-Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.cli.bags).
+Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.cli.bag_io, record, replay).
 
 Bags are generated in temporary directories:
 
@@ -32,7 +32,8 @@ from typing import Any, Dict, List, Tuple
 import numpy as np
 import pytest
 
-from rimless_ros.cli import bags as rbag
+from rimless_ros.cli import bag_io
+from rimless_ros.cli import replay
 from rimless_ros.core import hybrid as model
 from rimless_ros.core.params import WheelParams
 from rimless_ros.ros import topics
@@ -58,7 +59,7 @@ class _Msgs:
     """rosbags constructors for the simulator's message types (one typestore)."""
 
     def __init__(self) -> None:
-        types = rbag.default_typestore().types
+        types = bag_io.default_typestore().types
         self.Time = types['builtin_interfaces/msg/Time']
         self.Header = types['std_msgs/msg/Header']
         self.JointState = types[topics.MSG_JOINT_STATE]
@@ -128,13 +129,13 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
 
 def write_bag(path: Path, messages: List[Tuple[float, int, str, Any]]) -> None:
     """Write ``messages`` to a rosbag2 MCAP bag with the simulator's offered QoS."""
-    writer = rbag.BagWriter(str(path))
+    writer = bag_io.BagWriter(str(path))
     ts = writer.typestore
     for topic in (topics.JOINT_STATES.name, topics.CLOCK.name, topics.IMPACT.name,
                   topics.STATUS.name):
-        writer.add_topic(topic, rbag.TOPIC_SPECS[topic].msgtype)
+        writer.add_topic(topic, bag_io.TOPIC_SPECS[topic].msgtype)
     for t, _, topic, msg in messages:
-        data = ts.serialize_cdr(msg, rbag.TOPIC_SPECS[topic].msgtype)
+        data = ts.serialize_cdr(msg, bag_io.TOPIC_SPECS[topic].msgtype)
         writer.write(topic, bytes(data), EPOCH_NS + int(round(t * 1e9)))
     writer.close()
 
@@ -184,10 +185,10 @@ def test_synthetic_bag_reads_with_rosbags(synthetic: Dict[str, Any]) -> None:
     expected: Dict[str, int] = {}
     for _, _, topic, _ in synthetic['messages']:
         expected[topic] = expected.get(topic, 0) + 1
-    ts = rbag.default_typestore()
+    ts = bag_io.default_typestore()
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
-        assert types == {t: rbag.TOPIC_SPECS[t].msgtype for t in expected}
+        assert types == {t: bag_io.TOPIC_SPECS[t].msgtype for t in expected}
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
         assert qos[topics.IMPACT.name][0].durability == QosDurability.TRANSIENT_LOCAL
         assert qos[topics.IMPACT.name][0].depth == 1000
@@ -218,8 +219,38 @@ def test_synthetic_bag_accepted_by_rerun_mcap_loader(synthetic: Dict[str, Any],
 
 def test_writer_refuses_existing_path(tmp_path: Path) -> None:
     """Refuse to overwrite an existing path (BagWriter)."""
-    with pytest.raises(rbag.BagError, match='exists already'):
-        rbag.BagWriter(str(tmp_path))
+    with pytest.raises(bag_io.BagError, match='exists already'):
+        bag_io.BagWriter(str(tmp_path))
+
+
+def test_writer_fails_loudly_without_rosbags_chunk_internals(tmp_path: Path,
+                                                             monkeypatch: Any) -> None:
+    """A rosbags MCAP writer without close_chunk: a clear error naming the version, no bag."""
+    from importlib.metadata import version
+
+    from rosbags.rosbag2 import storage_mcap
+    monkeypatch.delattr(storage_mcap.McapWriter, 'close_chunk')
+    path = tmp_path / 'bag'
+    with pytest.raises(bag_io.RosbagsInternalsError) as info:
+        bag_io.BagWriter(str(path))
+    message = str(info.value)
+    assert f'rosbags {version("rosbags")}' in message and 'storage.close_chunk()' in message
+    assert '\n' not in message
+    assert not path.exists()
+
+
+def test_writer_flushes_chunks_to_disk(tmp_path: Path) -> None:
+    """flush_chunk(force=True) writes the pending messages: the file grows before close()."""
+    writer = bag_io.BagWriter(str(tmp_path / 'bag'))
+    String = writer.typestore.types['std_msgs/msg/String']
+    writer.add_topic('/chatter', 'std_msgs/msg/String')
+    size = writer.mcap_path.stat().st_size
+    data = bytes(writer.typestore.serialize_cdr(String(data='x' * 1000), 'std_msgs/msg/String'))
+    writer.write('/chatter', data, EPOCH_NS)
+    assert writer.mcap_path.stat().st_size == size  # still in rosbags' pending chunk
+    writer.flush_chunk(force=True)
+    assert writer.mcap_path.stat().st_size >= size + len(data)
+    writer.close()
 
 
 # ---------------------------------------------------------------------------
@@ -241,7 +272,7 @@ def _same(a: Any, b: Any) -> bool:
 def test_replay_equals_direct_analysis(synthetic: Dict[str, Any]) -> None:
     """replay_bag gives the analyses of the same messages fed in-process."""
     pipeline, direct = feed_direct(synthetic['messages'])
-    result = rbag.replay_bag(str(synthetic['path']))
+    result = replay.replay_bag(str(synthetic['path']))
     assert result.impacts == len(direct) == 60
     assert [a.step for a in result.analyses] == list(range(1, 61))
     for got, want in zip(result.analyses, direct):
@@ -259,11 +290,11 @@ def test_replay_step_gaps_are_the_analyzers_missing_steps(tmp_path: Path) -> Non
                 if m[2] != topics.IMPACT.name or int(wire.values_of(m[3])['step']) not in drop]
     write_bag(tmp_path / 'gappy', messages)
     pipeline, direct = feed_direct(messages)
-    result = rbag.replay_bag(str(tmp_path / 'gappy'))
+    result = replay.replay_bag(str(tmp_path / 'gappy'))
     assert result.impacts == 30 - len(drop)
     assert result.step_gaps == len(drop) == pipeline.analyzer.total_gap
     assert sum(a.gap for a in result.analyses) == len(drop)
-    assert rbag.replay_bag(str(tmp_path / 'gappy')).summary()['step_gaps'] == len(drop)
+    assert replay.replay_bag(str(tmp_path / 'gappy')).summary()['step_gaps'] == len(drop)
 
 
 def live_messages(params: WheelParams, new_params: WheelParams, change_step: int, steps: int,
@@ -351,7 +382,7 @@ def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
             return out
 
     recording = Recording()
-    result = rbag.replay_bag(str(tmp_path / 'live'), pipeline=recording)
+    result = replay.replay_bag(str(tmp_path / 'live'), pipeline=recording)
     pipeline, direct = feed_direct(messages)
     assert result.impacts == len(direct) == 10 and result.step_gaps == 0
     for got, want in zip(result.analyses, direct):
@@ -376,7 +407,7 @@ def test_replay_with_joint_states_after_their_impact(tmp_path: Path) -> None:
 
 def test_replay_estimates_match_closed_forms(synthetic: Dict[str, Any]) -> None:
     """R_bar = cos(alpha) (eq. 2.13) and the K^- secant = cos^2(alpha) (eqs. 2.02, 2.06)."""
-    result = rbag.replay_bag(str(synthetic['path']))
+    result = replay.replay_bag(str(synthetic['path']))
     final = result.final
     assert math.isclose(final['r_bar_est'], math.cos(ALPHA), rel_tol=1e-6)
     assert math.isclose(final['eigenvalue_secant'], math.cos(ALPHA) ** 2, rel_tol=1e-6)
@@ -457,8 +488,8 @@ def test_replay_rrd_equals_direct_logging(synthetic: Dict[str, Any], tmp_path: P
 
 def test_replay_bare_mcap_file(synthetic: Dict[str, Any]) -> None:
     """A bare .mcap (no metadata.yaml) replays to the same analyses."""
-    whole = rbag.replay_bag(str(synthetic['path']))
-    bare = rbag.replay_bag(str(synthetic['path'] / 'synthetic.mcap'))
+    whole = replay.replay_bag(str(synthetic['path']))
+    bare = replay.replay_bag(str(synthetic['path'] / 'synthetic.mcap'))
     assert _same([a.as_dict() for a in bare.analyses], [a.as_dict() for a in whole.analyses])
 
 
@@ -475,8 +506,8 @@ def test_replay_sqlite3_bag(synthetic: Dict[str, Any], tmp_path: Path) -> None:
                 offered_qos_profiles=c.ext.offered_qos_profiles)
         for c, stamp, raw in reader.messages():
             writer.write(conns[c.id], stamp, raw)
-    whole = rbag.replay_bag(str(synthetic['path']))
-    sql = rbag.replay_bag(str(dst))
+    whole = replay.replay_bag(str(synthetic['path']))
+    sql = replay.replay_bag(str(dst))
     assert sql.storage == 'sqlite3'
     assert _same([a.as_dict() for a in sql.analyses], [a.as_dict() for a in whole.analyses])
 
@@ -525,7 +556,7 @@ def test_replay_corrupt_bag_directory(tmp_path: Path, synthetic: Dict[str, Any])
 def test_replay_without_needed_topics(tmp_path: Path) -> None:
     """A bag with only /chatter (std_msgs/String) is refused, naming what it holds."""
     path = tmp_path / 'chatter'
-    writer = rbag.BagWriter(str(path))
+    writer = bag_io.BagWriter(str(path))
     String = writer.typestore.types['std_msgs/msg/String']
     writer.add_topic('/chatter', 'std_msgs/msg/String')
     for k in range(5):
@@ -563,7 +594,7 @@ def test_replay_truncated_bag_analyzes_prefix(tmp_path: Path,
     assert summary['last_step'] == summary['impacts']
     # The prefix gives the same analyses as the full bag up to where it stops.
     direct = [a.as_dict() for a in feed_direct(synthetic['messages'])[1]]
-    prefix = rbag.replay_bag(str(bag))
+    prefix = replay.replay_bag(str(bag))
     assert _same([a.as_dict() for a in prefix.analyses], direct[:prefix.impacts])
 
 
@@ -624,7 +655,7 @@ def test_record_refuses_existing_bag(tmp_path: Path) -> None:
 
 def _check_recorded(bag: Path, steps: int) -> List[int]:
     from rosbags.rosbag2 import Reader
-    ts = rbag.default_typestore()
+    ts = bag_io.default_typestore()
     impact_steps = []
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
@@ -654,7 +685,7 @@ def test_record_live_simulator(tmp_path: Path) -> None:
                            '-o', str(tmp_path / 'live.rrd')],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    result = rbag.replay_bag(str(bag))
+    result = replay.replay_bag(str(bag))
     assert [a.step for a in result.analyses] == list(range(1, 21))
 
 

@@ -160,3 +160,78 @@ def test_unforeseen_errors_are_one_line_not_a_traceback(monkeypatch, capsys):
     assert cli.main(['theory', '--alpha', '0.5', '--phi', '0.1']) == 1
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'internal error: RuntimeError: boom' in err
+
+
+def _failing_import(monkeypatch, failing_name):
+    """Make importing the 'replay' subcommand's module raise ImportError(name=failing_name)."""
+    import importlib
+
+    from rimless_ros.cli import main as cli
+    real = importlib.import_module
+
+    def fake(name, *args, **kwargs):
+        if name == cli.EXTERNAL_COMMANDS['replay'][0]:
+            raise ModuleNotFoundError(f'No module named {failing_name!r}', name=failing_name)
+        return real(name, *args, **kwargs)
+    monkeypatch.setattr(cli.importlib, 'import_module', fake)
+    return cli
+
+
+def test_missing_third_party_module_is_not_available(monkeypatch, capsys):
+    """A subcommand whose third-party dependency is missing: 'not available', exit 2."""
+    cli = _failing_import(monkeypatch, 'rosbags')
+    assert cli.main(['replay', 'bag', '--rrd', 'out.rrd']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1
+    assert "the 'replay' command is not available in this install" in err and 'rosbags' in err
+
+
+def test_import_error_inside_the_project_is_a_bug_not_a_missing_install(monkeypatch, capsys):
+    """An ImportError of a rimless_ros module is reported as an internal error (exit 1)."""
+    cli = _failing_import(monkeypatch, 'rimless_ros.cli.bag_io')
+    assert cli.main(['replay', 'bag', '--rrd', 'out.rrd']) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'not available' not in err
+    assert 'internal error: ModuleNotFoundError' in err and 'rimless_ros.cli.bag_io' in err
+
+
+@pytest.mark.parametrize('name,missing', [('rerun', True), ('rclpy._rclpy_pybind11', True),
+                                          (None, True), ('rimless_ros', False),
+                                          ('rimless_ros.core.theory', False),
+                                          ('rimless_ros_extra', True)])
+def test_missing_dependency_rule(name, missing):
+    from rimless_ros.core.reporting import missing_dependency
+    assert missing_dependency(ImportError('x', name=name)) is missing
+
+
+def test_json_ready_is_strict_json():
+    """NaN/inf -> null, numpy scalars -> numbers, dataclasses -> dicts; dumps never emits NaN."""
+    import dataclasses
+
+    from rimless_ros.core.reporting import dumps, json_ready
+
+    @dataclasses.dataclass
+    class Point:
+        x: float
+        n: object
+
+    value = {'a': np.float64(math.nan), 1: (np.int64(3), math.inf), 'p': Point(-math.inf, 2.5)}
+    assert json_ready(value) == {'a': None, '1': [3, None], 'p': {'x': None, 'n': 2.5}}
+    assert json.loads(dumps(value)) == json_ready(value)
+    assert 'NaN' not in dumps([math.nan]) and 'Infinity' not in dumps([math.inf])
+
+
+def test_help_imports_no_heavy_module():
+    """`rimless --help` and `rimless theory --json` load neither rclpy, rerun nor rosbags."""
+    code = ('import sys; from rimless_ros.cli import main as cli\n'
+            'for argv in (["--help"], ["theory", "--alpha", "0.5", "--phi", "0.1", "--json"]):\n'
+            '    try:\n'
+            '        cli.main(argv)\n'
+            '    except SystemExit:\n'
+            '        pass\n'
+            'print(sorted(m for m in ("rclpy", "rerun", "rosbags", "tqdm", "mcap")'
+            ' if m in sys.modules))\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == '[]'

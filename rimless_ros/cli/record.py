@@ -1,0 +1,114 @@
+"""
+``rimless record --out BAG [--duration S] [--steps N] [--topics T ...]``: record to a bag.
+
+Runs the raw-subscription node :class:`rimless_ros.ros.recorder_node.RecorderNode`:
+the serialized CDR bytes go straight into a :class:`rimless_ros.cli.bag_io.BagWriter`
+(rosbag2 directory, ``metadata.yaml`` + ``BAG.mcap``), stamped with the receive
+time, with the message definitions and the publishers' offered QoS profiles.
+Every stop (limit reached, SIGINT, SIGTERM) finalizes the bag and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Dict
+
+from rimless_ros.cli.args import finite_float, positive_int, UsageError, warn
+from rimless_ros.cli.bag_io import BagError, BagWriter, TOPIC_SPECS
+from rimless_ros.cli.progress import progress_bar
+from rimless_ros.ros import topics
+
+
+def _topic_name(text: str) -> str:
+    """Argparse type: an absolute ROS topic name."""
+    if not text.startswith('/') or any(c.isspace() for c in text) or text.endswith('/'):
+        raise argparse.ArgumentTypeError(
+            f'expected an absolute topic name such as /joint_states, got {text!r}')
+    return text
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``rimless record`` arguments."""
+    parser.add_argument('--out', required=True, metavar='BAG',
+                        help='bag directory to create (must not exist)')
+    parser.add_argument('--duration', type=finite_float, default=None, metavar='S',
+                        help='stop after S seconds of wall-clock time')
+    parser.add_argument('--steps', type=positive_int, default=None, metavar='N',
+                        help=f'stop after N messages on {topics.IMPACT.name}')
+    parser.add_argument('--topics', nargs='+', type=_topic_name, default=None, metavar='T',
+                        help='topics to record (default: the simulator topics '
+                             f'{", ".join(TOPIC_SPECS)} and {topics.ANALYSIS_PREFIX}*)')
+    parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
+
+
+def _counts_text(counts: Dict[str, int]) -> str:
+    """Return 'topic n, topic n, ...' (sorted by topic)."""
+    return ', '.join(f'{t} {n}' for t, n in sorted(counts.items()))
+
+
+def run(args: argparse.Namespace) -> int:
+    """``rimless record``: record the rimless topics to a rosbag2 MCAP bag."""
+    if args.duration is not None and not args.duration > 0.0:
+        raise UsageError(f'--duration must be in (0, inf) s, got {args.duration!r}')
+    out = Path(args.out)
+    if out.exists() or out.is_symlink():
+        raise BagError(f'{args.out!r} exists already; not overwriting (choose another --out)')
+    # Keep discovery on this host unless the user chose otherwise (team rule).
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from rimless_ros import __version__
+    from rimless_ros.ros.recorder_node import RecorderNode
+    bag = BagWriter(args.out, custom_data={'recorder': f'rimless record {__version__}'})
+    node = None
+    reason = 'interrupted'
+    if not args.quiet:
+        sys.stderr.write(f'rimless record: recording to {args.out} '
+                         f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})\n')
+    bar = progress_bar('recording', unit='msg', enabled=not args.quiet,
+                       postfix='waiting for publishers')
+    try:
+        # Jazzy's rclpy.init is no context manager: init/try_shutdown by hand.
+        rclpy.init(args=None)
+        node = RecorderNode(bag, args.topics, args.steps,
+                            warn=lambda text: warn('record', text))
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        start = time.monotonic()
+        while rclpy.ok():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: B902 - see below
+                # A SIGTERM/SIGINT shuts the context down, and spin_once may then
+                # fail with an RCLError (e.g. creating its timeout timer) instead
+                # of ExternalShutdownException; that is an interruption too.
+                if rclpy.ok():
+                    raise
+                break
+            bag.flush_chunk()
+            if bag.counts:
+                bar.set_postfix_str(_counts_text(bag.counts), refresh=False)
+                bar.update(sum(bag.counts.values()) - bar.n)
+            if node.done:
+                reason = f'{node.impacts} impacts recorded'
+                break
+            if args.duration is not None and time.monotonic() - start >= args.duration:
+                reason = f'{args.duration:g} s elapsed'
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        reason = 'interrupted'
+    finally:
+        bar.close()
+        bag.close()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if not args.quiet:
+        sys.stderr.write(f'rimless record: {reason}; wrote {args.out}: '
+                         f'{sum(bag.counts.values())} messages ({_counts_text(bag.counts)})\n')
+    return 0
