@@ -27,8 +27,8 @@ import rerun as rr
 
 from rimless_ros.core import hybrid as model
 from rimless_ros.core.params import WheelParams
-from rimless_ros.visualization.rerun_logger import (DEFAULT_BATCH_SIZE, RerunLogger,
-                                                    spoke_count, to_view, wheel_geometry)
+from rimless_ros.visualization.rerun_logger import DEFAULT_BATCH_SIZE, RerunLogger
+from rimless_ros.visualization.wheel_geometry import spoke_count, to_view, wheel_geometry
 
 
 def walk(samples: int):

@@ -24,7 +24,8 @@ from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.ros.wire import ImpactRecord
-from rimless_ros.visualization.rerun_logger import RerunLogger, spoke_count
+from rimless_ros.visualization.rerun_logger import RerunLogger
+from rimless_ros.visualization.wheel_geometry import spoke_count
 
 sys.path.insert(0, os.path.dirname(__file__))
 from rrd_reader import positions, read_rrd, text_log, verify  # noqa: E402
@@ -283,7 +284,7 @@ def test_energies_computed_from_the_stance_only_when_missing(tmp_path, monkeypat
     # m, l, g != 1, 1, 9.81 so that they matter; energies not given are
     # computed with the parameters of each sample's stance (eqs. 3.005, 3.01, 3.03).
     from rimless_ros.core import step_analysis as analysis
-    from rimless_ros.visualization import rerun_logger as rerun_log
+    from rimless_ros.visualization import wheel_geometry
     params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7, gravity=9.81)
     result, recs = _mlg_run(params)
     samples = result.sample(RATE)
@@ -306,7 +307,7 @@ def test_energies_computed_from_the_stance_only_when_missing(tmp_path, monkeypat
     # Given energies (as the pipeline passes them) are logged as given and
     # nothing is recomputed.
     calls = []
-    monkeypatch.setattr(rerun_log, 'stance_energies',
+    monkeypatch.setattr(wheel_geometry, 'stance_energies',
                         lambda *a: calls.append(a) or analysis.energies(*a))
     path2 = str(tmp_path / 'given.rrd')
     logger = RerunLogger('file', path2, params=params, batch_size=4096)
@@ -321,7 +322,7 @@ def test_energies_computed_from_the_stance_only_when_missing(tmp_path, monkeypat
 
 def test_plot_ranges_from_the_closed_forms():
     from rimless_ros.core.hybrid import default_theta_dot0
-    from rimless_ros.visualization.rerun_logger import plot_ranges
+    from rimless_ros.visualization.blueprint import plot_ranges
     params = WheelParams(alpha=ALPHA, phi=PHI, mass=2.0, leg_length=0.7)
     ranges = plot_ranges(params, 'linear')
     v0 = default_theta_dot0(params, 'linear')

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
     from rimless_ros.visualization.paper_recording import (check_unshare, FIGURES, screenshot,
                                                            ScreenshotError, write_recording)
-    from rimless_ros.visualization.rerun_logger import check_rrd_path, RecordingPathError
+    from rimless_ros.visualization.rerun_io import check_rrd_path, RecordingPathError
     params = WheelParams(alpha=args.alpha, phi=args.phi)
     for model_name in ('linear', 'nonlinear'):
         if not theory.walks(params, model_name):

@@ -207,13 +207,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f'--rrd {args.rrd!r}: directory {str(rrd.parent)!r} does not exist')
     try:
         rerun_log = importlib.import_module('rimless_ros.visualization.rerun_logger')
+        rerun_io = importlib.import_module('rimless_ros.visualization.rerun_io')
     except ImportError as exc:
         if not missing_dependency(exc):
             raise  # a bug inside rimless_ros, not a missing install
         raise BagError(f'Rerun logging is not available in this install ({one_line(exc)})') \
             from None
     try:
-        rerun_log.check_rrd_path(str(rrd))  # a directory, an unwritable parent, ...
+        rerun_io.check_rrd_path(str(rrd))  # a directory, an unwritable parent, ...
     except ValueError as exc:
         raise UsageError(f'--rrd: {exc}') from None
     # Check the bag before creating the recording, so a bad bag leaves no file behind.

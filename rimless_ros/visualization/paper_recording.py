@@ -52,8 +52,8 @@ import rerun.blueprint as rrb
 from rimless_ros.core import hybrid
 from rimless_ros.core import theory
 from rimless_ros.core.params import ParameterError, WheelParams
-from rimless_ros.visualization.rerun_logger import (BLUE, DARK, GREY, ORANGE, RED,
-                                                    save_recording, VIOLET)
+from rimless_ros.visualization.rerun_io import save_recording
+from rimless_ros.visualization.style import BLUE, DARK, GREY, ORANGE, RED, VIOLET
 
 T_AXIS_SCALE = 0.35
 """Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""

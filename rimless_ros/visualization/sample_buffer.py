@@ -1,0 +1,95 @@
+"""
+A fixed-size numpy buffer of joint-state samples, drained in batches (pure numpy).
+
+The Rerun logger collects samples here and sends each full batch with one
+``send_columns`` call; the buffer copies scalars and arrays alike, so a
+caller that logs small arrays (the analyzer node every 10 ms) still fills
+large batches.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, Iterator, Optional, Tuple
+
+import numpy as np
+
+Batch = Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, np.ndarray]]
+"""(t [s], theta [rad], wheel_rotation [rad], theta_dot [rad/s], energies [J] by key)."""
+
+
+class SampleBuffer:
+    """
+    Up to ``size`` samples (t, theta, wheel_rotation, theta_dot) plus optional energies.
+
+    An energy not given for a sample is NaN (the logger computes it from the
+    stance then).
+    """
+
+    def __init__(self, size: int) -> None:
+        """Allocate the columns of ``size`` samples."""
+        self.size = size
+        self._cols = [np.empty(size) for _ in range(4)]
+        self._energy: Dict[str, np.ndarray] = {}
+        self.count = 0
+
+    def __len__(self) -> int:
+        """Return the number of buffered samples."""
+        return self.count
+
+    @property
+    def full(self) -> bool:
+        """Tell whether the buffer holds ``size`` samples."""
+        return self.count >= self.size
+
+    def _energy_column(self, key: str) -> np.ndarray:
+        col = self._energy.get(key)
+        if col is None:
+            col = self._energy[key] = np.full(self.size, np.nan)
+        return col
+
+    def add(self, t: float, theta: float, wheel_rotation: float, theta_dot: float,
+            energies: Optional[Dict[str, Any]] = None) -> None:
+        """Append one sample (the buffer must not be full)."""
+        k = self.count
+        for col, value in zip(self._cols, (t, theta, wheel_rotation, theta_dot)):
+            col[k] = value
+        for key, value in (energies or {}).items():
+            self._energy_column(key)[k] = value
+        self.count = k + 1
+
+    def extend(self, t: Any, theta: Any, wheel_rotation: Any, theta_dot: Any,
+               energies: Optional[Dict[str, Any]] = None) -> Iterator[Batch]:
+        """
+        Append equal-length arrays (scalars broadcast); yield each batch that fills up.
+
+        The caller sends the yielded batches; whatever does not fill a batch
+        stays buffered.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        values = [t] + [np.broadcast_to(np.asarray(v, dtype=float), t.shape)
+                        for v in (theta, wheel_rotation, theta_dot)]
+        extra = {key: np.broadcast_to(np.asarray(v, dtype=float), t.shape)
+                 for key, v in (energies or {}).items()}
+        start = 0
+        while start < len(t):
+            k = self.count
+            take = min(self.size - k, len(t) - start)
+            src, dst = slice(start, start + take), slice(k, k + take)
+            for col, value in zip(self._cols, values):
+                col[dst] = value[src]
+            for key, value in extra.items():
+                self._energy_column(key)[dst] = value[src]
+            self.count = k + take
+            start += take
+            if self.full:
+                yield self.drain()
+
+    def drain(self) -> Batch:
+        """Return copies of the buffered samples and empty the buffer."""
+        n = self.count
+        self.count = 0
+        energies = {key: col[:n].copy() for key, col in self._energy.items()}
+        for col in self._energy.values():
+            col[:n] = np.nan
+        t, theta, wheel, theta_dot = (col[:n].copy() for col in self._cols)
+        return t, theta, wheel, theta_dot, energies
