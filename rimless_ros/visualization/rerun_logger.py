@@ -202,8 +202,10 @@ class RerunLogger:
         if self._rec is None or self.closed:
             return
         if np.ndim(t) == 0:
-            self._buffer.add(t, theta, wheel_rotation, theta_dot, energies)
-            if self._buffer.full or self._latency_due():
+            buffer = self._buffer
+            buffer.add(t, theta, wheel_rotation, theta_dot, energies)
+            if buffer.count >= self.batch_size or (self.max_latency is not None
+                                                   and self._latency_due()):
                 self.flush()
             return
         for batch in self._buffer.extend(t, theta, wheel_rotation, theta_dot, energies):

@@ -50,11 +50,16 @@ class SampleBuffer:
     def add(self, t: float, theta: float, wheel_rotation: float, theta_dot: float,
             energies: Optional[Dict[str, Any]] = None) -> None:
         """Append one sample (the buffer must not be full)."""
+        # Unrolled: this runs once per sample (see bench/bench_rerun.py).
         k = self.count
-        for col, value in zip(self._cols, (t, theta, wheel_rotation, theta_dot)):
-            col[k] = value
-        for key, value in (energies or {}).items():
-            self._energy_column(key)[k] = value
+        cols = self._cols
+        cols[0][k] = t
+        cols[1][k] = theta
+        cols[2][k] = wheel_rotation
+        cols[3][k] = theta_dot
+        if energies:
+            for key, value in energies.items():
+                self._energy_column(key)[k] = value
         self.count = k + 1
 
     def extend(self, t: Any, theta: Any, wheel_rotation: Any, theta_dot: Any,
