@@ -38,7 +38,6 @@ from typing import Dict, Optional
 import numpy as np
 from rimless_ros.core.flows import LINEAR, NONLINEAR
 from rimless_ros.core.params import check_model, WheelParams
-from scipy.linalg import expm
 from scipy.special import elliprf
 
 ArrayLike = np.ndarray | float
@@ -313,6 +312,8 @@ def q_matrix(params: WheelParams) -> Optional[np.ndarray]:
     v_minus = theta_dot_minus_eq(params, LINEAR)
     if t_star is None or v_minus is None:
         return None
+    # Imported here: scipy.linalg costs ~10 % of `rimless theory`'s start-up, for this only.
+    from scipy.linalg import expm
     a = a_matrix(params.omega)
     x_minus = np.array([params.theta_minus, v_minus])
     p = np.array([[1.0, 0.0]])
