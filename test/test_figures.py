@@ -18,6 +18,7 @@ from rimless_ros.cli import main as cli
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 from rimless_ros.visualization import paper_recording as figures
+from rimless_ros.visualization import plot2d
 
 sys.path.insert(0, os.path.dirname(__file__))
 from rrd_reader import read_rrd, verify  # noqa: E402
@@ -84,7 +85,7 @@ def test_fig2_paths_are_theory_com_path(paper):
     pts = np.array(strips[0], dtype=float)
     assert len(pts) > 100
     # Undo the plot mapping: the linearized path must satisfy z_bar(x_bar(theta)).
-    plot = figures.Plot2D.__new__(figures.Plot2D)
+    plot = plot2d.Plot2D.__new__(plot2d.Plot2D)
     plot.x_range, plot.y_range = (-0.9, 0.9), (0.45, 1.05)
     plot.width, plot.height, plot.log_y = 1.6, 1.0, False
     theta = np.linspace(-1.0, 1.0, 401)
@@ -177,8 +178,8 @@ def test_rrd_save_failure_is_one_line(tmp_path, capsys, monkeypatch):
 
 
 def test_nice_ticks_and_colormap():
-    ticks = figures.nice_ticks(0.0, 1.5, 5)
+    ticks = plot2d.nice_ticks(0.0, 1.5, 5)
     np.testing.assert_allclose(ticks, [0.0, 0.5, 1.0, 1.5])
-    rgb = figures.colormap(np.array([0.0, 1.0, np.nan]), 0.0, 1.0)
+    rgb = plot2d.colormap(np.array([0.0, 1.0, np.nan]), 0.0, 1.0)
     assert tuple(rgb[0]) == (68, 1, 84) and tuple(rgb[1]) == (253, 231, 37)
     assert tuple(rgb[2]) == (235, 235, 235)

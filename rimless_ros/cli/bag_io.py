@@ -327,10 +327,9 @@ class BagReader:
     dropped with a warning (:attr:`BagContents.truncated`).
     """
 
-    def __init__(self, path: str, topics: Optional[Sequence[str]] = None) -> None:
+    def __init__(self, path: str) -> None:
         """Open ``path`` (raises :class:`BagError` with a one-line reason)."""
         self.path = Path(path)
-        self.wanted = set(topics) if topics is not None else None
         target, storage = _storage_files(self.path)
         self._reader: Any = None
         self._fallback: Optional[Path] = None
