@@ -70,9 +70,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         sys.stderr.write(f'rimless record: recording to {args.out} '
                          f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})\n')
-    bar = progress_bar('recording', unit='msg', enabled=not args.quiet,
-                       postfix='waiting for publishers')
+    bar = None
     try:
+        bar = progress_bar('recording', unit='msg', enabled=not args.quiet,
+                           postfix='waiting for publishers')
         # Jazzy's rclpy.init is no context manager: init/try_shutdown by hand.
         rclpy.init(args=None)
         node = RecorderNode(bag, args.topics, args.steps,
@@ -103,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         reason = 'interrupted'
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         bag.close()
         if node is not None:
             node.destroy_node()
