@@ -703,3 +703,27 @@ def test_record_sigterm_finalizes(tmp_path: Path) -> None:
     assert 'Traceback' not in rec.stderr
     steps = _check_recorded(bag, 0)
     assert steps and steps == list(range(1, len(steps) + 1))
+
+
+@pytest.mark.parametrize('failing,expected', [('rerun', 'not available'),
+                                              ('rimless_ros.visualization.rerun_io', None)])
+def test_replay_missing_rerun_versus_project_import_error(tmp_path: Path, monkeypatch: Any,
+                                                          failing: str, expected: Any) -> None:
+    """No rerun installed: 'not available' (exit 2); a broken rimless_ros module: re-raised."""
+    import argparse
+    import importlib
+    real = importlib.import_module
+
+    def fake(name: str, *args: Any, **kwargs: Any) -> Any:
+        if name.startswith('rimless_ros.visualization.'):
+            raise ModuleNotFoundError(f'No module named {failing!r}', name=failing)
+        return real(name, *args, **kwargs)
+    monkeypatch.setattr(replay.importlib, 'import_module', fake)
+    args = argparse.Namespace(bag=str(tmp_path / 'nope'), rrd=str(tmp_path / 'o.rrd'),
+                              json=False, quiet=True)
+    if expected is None:
+        with pytest.raises(ModuleNotFoundError, match='rerun_io'):
+            replay.run(args)
+    else:
+        with pytest.raises(bag_io.BagError, match='Rerun logging is not available'):
+            replay.run(args)
