@@ -54,11 +54,7 @@ LAYERS: Dict[str, Tuple[str, ...]] = {
 }
 """Layer (subpackage of rimless_ros) -> the packages it must not import."""
 
-KNOWN_STATIC_VIOLATIONS: Dict[str, str] = {
-    'rimless_ros/visualization/paper_recording.py':
-        'main() imports rimless_ros.cli.main (finite_float, positive_int, UsageError) '
-        'inside functions; the argument helpers belong to the cli layer or below',
-}
+KNOWN_STATIC_VIOLATIONS: Dict[str, str] = {}
 """File -> why it is expected to fail the static check (strict xfail: remove when fixed)."""
 
 
