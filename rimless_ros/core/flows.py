@@ -18,6 +18,9 @@ in closed form:
   and the time between two angles is an incomplete elliptic integral of the
   first kind, evaluated in Carlson's symmetric form R_F
   (:func:`scipy.special.elliprf`), which stays accurate as h -> 0.
+  Inside a stance the state at given times is the inverse of that
+  integral, written in Jacobi elliptic functions (:func:`sample`): no
+  iteration.
 
 ``h`` (nonlinear) and ``c = theta_dot^2 - omega^2 theta^2`` (linear, eq. 4.09)
 are the energy margins over the potential barrier at mid-stance:
@@ -26,11 +29,12 @@ positive means the wheel passes theta = 0.
 
 from __future__ import annotations
 
+from fractions import Fraction
 import math
 from typing import Tuple
 
 import numpy as np
-from scipy.special import elliprf
+from scipy.special import ellipj, ellipkm1, elliprf
 
 LINEAR = 'linear'
 NONLINEAR = 'nonlinear'
@@ -275,10 +279,9 @@ def sample(model: str, omega: float, theta0: float, theta_dot0: float,
     """
     State (theta [rad], theta_dot [rad/s]) at times ``t`` [s] after (theta0, theta_dot0).
 
-    Linear: the closed form e^{A t} of eq. (4.055).  Nonlinear: the inverse of
-    the elliptic time integral by a safeguarded Newton iteration to round-off;
-    theta_dot is taken from energy conservation, so the nonlinear energy is
-    constant across samples to round-off.
+    Linear: the closed form e^{A t} of eq. (4.055).  Nonlinear (eq. 4.01):
+    the exact solution in Jacobi elliptic functions, no iteration (see
+    :func:`_nonlinear_sample`); vectorized over ``t``.
     """
     t = np.asarray(t, dtype=float)
     if model == LINEAR:
@@ -298,9 +301,227 @@ def _direction(theta0: float, theta_dot0: float) -> int:
     return 1 if theta0 > 0.0 else (-1 if theta0 < 0.0 else 0)
 
 
+_EXACT_MARGIN_RATIO = 1.0 / 16.0
+"""Below this |h| / (q + sin^2(theta0/2)) the float margin h is recomputed exactly."""
+
+_TINY_ANGLE = 1e-9
+"""Below this |theta| [rad] on the whole sample the nonlinear flow is the linear one."""
+
+_FIXED_BITS = 128
+"""Fixed-point bits of the Taylor series of sin in :func:`margin_exact`."""
+
+_LANDEN_M1 = 0.05
+"""Below this complementary parameter m1 = 1 - m the Jacobi functions come from the
+ascending Landen transformation (scipy's ellipj takes m, whose rounding loses m1)."""
+
+
+def margin_exact(omega: float, theta0: float, theta_dot0: float) -> float:
+    """
+    Return the nonlinear margin h = theta_dot0^2/(4 omega^2) - sin^2(theta0/2) [-], rounded once.
+
+    Exact rational arithmetic on the float inputs, sin^2 from its Taylor series
+    in 128-bit fixed point (relative error ~1e-37).  Near the separatrix
+    (|h| << sin^2(theta0/2)) the float difference of :func:`margin` loses
+    digits, and the motion past (or back from) the mid-stance barrier depends
+    on h relatively: its condition number there is ~sin^2(theta0/2) / |h|.
+    For |theta0| <= 2 pi.
+    """
+    x2 = Fraction(theta0) ** 2 / 4
+    one = 1 << _FIXED_BITS
+    big_x2 = (x2.numerator << _FIXED_BITS) // x2.denominator
+    # sin(x)/x = sum_k (-x^2)^k / (2k+1)!, every term truncated by < 1 unit.
+    term = one
+    series = one
+    k = 1
+    while term:
+        term = (term * big_x2 >> _FIXED_BITS) // ((2 * k) * (2 * k + 1))
+        series += -term if k % 2 else term
+        k += 1
+    q = Fraction(theta_dot0) ** 2 / (4 * Fraction(omega) ** 2)
+    return float(q - x2 * Fraction(series * series, one * one))
+
+
+def _sample_margin(omega: float, theta0: float, v0: float, q: float) -> float:
+    """
+    Return h for sampling: :func:`margin`, refined by :func:`margin_exact` if it cancels.
+
+    The branch (sign of h, and h = 0) stays the one of :func:`margin`, which
+    the hybrid model uses to classify the stance.
+    """
+    h = margin(NONLINEAR, omega, theta0, v0)
+    if h != 0.0 and abs(theta0) <= 2.0 * math.pi and (
+            abs(h) < _EXACT_MARGIN_RATIO * (q + math.sin(0.5 * theta0) ** 2)):
+        exact = margin_exact(omega, theta0, v0)
+        if exact * h > 0.0:
+            return exact
+    return h
+
+
+def _jacobi_near_one(w: np.ndarray, m1: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return sn, cn, dn(w | m) for a small complementary parameter m1 = 1 - m > 0.
+
+    Ascending Landen (Gauss) transformation, Abramowitz & Stegun 16.14: with
+    s = (1 - k)/(1 + k) = m1 / (1 + k)^2 (k = sqrt(m)), mu = 1 - s^2 and
+    v = w / (1 + s),
+    sn(w|m) = (1 + s) sn cn / dn,  cn(w|m) = (1 + s)/mu (dn^2 - s)/dn,
+    dn(w|m) = (1 - s)/mu (dn^2 + s)/dn  (functions of (v|mu) on the right).
+    Each step squares the complementary parameter (s^2 ~ m1^2/16) and is
+    written with m1, never 1 - m; at the last level (m1 below ~1e-17
+    sqrt(m1_0)) sn = tanh, cn = dn = sech (A&S 16.15, error m1 e^{2v}/16).
+    Relative accuracy of a few ulp for |w| <= K(m)/2, where dn^2 >= sqrt(k')
+    >> s keeps dn^2 - s free of cancellation (reflect larger arguments with
+    the quarter period, see :func:`_jacobi_folded`).
+    """
+    steps = []
+    mc = m1
+    limit = 4e-17 * math.sqrt(m1)
+    scale = 1.0
+    while mc > limit:
+        s = mc / (1.0 + math.sqrt(1.0 - mc)) ** 2
+        steps.append(s)
+        scale *= 1.0 + s
+        mc = s * s
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        v = w / scale
+        sn = np.tanh(v)
+        dn = 1.0 / np.cosh(v)
+        cn = dn
+        for s in reversed(steps):
+            d2 = dn * dn
+            mu = 1.0 - s * s
+            sn = (1.0 + s) * sn * cn / dn
+            cn = ((1.0 + s) / mu) * (d2 - s) / dn
+            dn = ((1.0 - s) / mu) * (d2 + s) / dn
+    return sn, cn, dn
+
+
+def _jacobi_folded(z: np.ndarray, m1: float) -> tuple:
+    """
+    Return sn, cn, dn at w, and where w = K - |z| replaces z (None: nowhere).
+
+    For m1 >= :data:`_LANDEN_M1`, scipy.special.ellipj(z, 1 - m1) (rounding m
+    costs ~eps/m1 relative).  Below, :func:`_jacobi_near_one` at w = z for
+    |z| <= K/2 and at w = K - |z| beyond, K = ellipkm1(m1): the caller uses
+    the quarter-period shift sn(K - w) = cd(w), cn(K - w) = k' sd(w),
+    dn(K - w) = k' nd(w) (A&S 16.8), which keeps the small cn and dn near K
+    relatively accurate.
+    """
+    if m1 >= _LANDEN_M1:
+        sn, cn, dn, _ = ellipj(z, 1.0 - m1)
+        return sn, cn, dn, None
+    quarter = float(ellipkm1(m1))
+    reflect = np.abs(z) > 0.5 * quarter
+    w = np.where(reflect, quarter - np.abs(z), z)
+    sn, cn, dn = _jacobi_near_one(w, m1)
+    return sn, cn, dn, reflect
+
+
 def _nonlinear_sample(omega: float, theta0: float, v0: float,
                       t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    h = margin(NONLINEAR, omega, theta0, v0)
+    """
+    Exact nonlinear stance state at times ``t`` [s], from Jacobi elliptic functions.
+
+    With u = theta/2, tau = omega t and h the margin, u'^2 = h + sin^2 u
+    (' = d/dtau).  The two branches, with m the parameter and k' = sqrt(1 - m):
+
+    * passing (h > 0), m = 1/(1 + h): sin u = k' sd(z), cos u = cd(z),
+      u' = sqrt(h) nd(z), z = sqrt(1 + h) (tau - tau_top), tau_top the
+      instant of upright; so u = atan2(k' sn, cn), theta_dot = 2 omega
+      sqrt(h) nd(z).  z at tau = 0 is sqrt(1 + h) G(u0) (Carlson R_F, see
+      :func:`_g_integral`);
+    * turning (h < 0), m = 1 + h, k' = sqrt(-h) = sin(u_turn): sin|u| =
+      k' nd(z), cos u = sqrt(m) cd(z), |u|' = k' sqrt(m) sd(z), z = tau -
+      tau_turn (negative before the turning point); so |u| = atan2(k',
+      sqrt(m) cn), theta_dot = sign(theta) 2 omega k' sqrt(m) sd(z).  z at
+      tau = 0 is -H(|u0|) toward upright, +H(|u0|) away (:func:`_h_integral`);
+    * separatrix (h = 0): tan(|u|/2) = tan(|u0|/2) e^{-+tau}.
+
+    Both are checked by substitution: d sd/dz = cd nd, d nd/dz = m sd cd,
+    dn^2 = cn^2 + k'^2 sn^2.  Motion in either direction folds into these by
+    the symmetry u -> -u.  Near the separatrix (m -> 1) the functions come
+    from the ascending Landen transformation and the quarter-period shift
+    (:func:`_jacobi_folded`), where for z' = K - |z|:
+    passing u = sign(z) atan2(cn, sn)(z'), theta_dot = 2 omega sqrt(1 + h) dn(z');
+    turning |u| = atan2(dn, sqrt(m) sn)(z'), |theta_dot| = 2 omega sqrt(m) cn(z').
+    h itself is refined when it cancels (:func:`_sample_margin`).
+    """
+    direction = _direction(theta0, v0)
+    if direction == 0:
+        return np.full_like(t, theta0), np.zeros_like(t)
+    if abs(theta0) < _TINY_ANGLE and abs(v0) < _TINY_ANGLE * omega:
+        # sin(theta) = theta (1 - theta^2/6): below 1e-9 rad eq. (4.01) is the
+        # linear eq. (4.015) to 2e-19 relative, and h would underflow.
+        theta, theta_dot = sample(LINEAR, omega, theta0, v0, t)
+        if np.all(np.abs(theta) < _TINY_ANGLE):
+            return theta, theta_dot
+    w2 = 4.0 * omega * omega
+    q = v0 * v0 / w2
+    h = _sample_margin(omega, theta0, v0, q)
+    u0 = 0.5 * theta0
+    tau = omega * t
+    side = 1.0 if theta0 > 0.0 else -1.0
+    if h == 0.0:
+        toward = heads_to_top(theta0, direction)
+        log_tan0 = math.log(math.tan(0.5 * abs(u0)))
+        big_u = 2.0 * np.arctan(np.exp(log_tan0 - tau if toward else log_tan0 + tau))
+        sgn = -side if toward else side
+        return (2.0 * side) * big_u, (sgn * 2.0 * omega) * np.sin(big_u)
+    if h > 0.0:
+        # Passing, folded to u increasing: u_f = direction * u.
+        m1 = h / (1.0 + h)
+        k_c = math.sqrt(m1)
+        root = math.sqrt(1.0 + h)
+        uf0 = direction * u0
+        c0 = math.cos(uf0)
+        g0 = math.sin(uf0) * float(elliprf(h * c0 * c0, q, h))
+        z = root * (g0 + tau)
+        sn, cn, dn, reflect = _jacobi_folded(z, m1)
+        if reflect is None:
+            uf = np.arctan2(k_c * sn, cn)
+            theta_dot = (direction * 2.0 * omega * math.sqrt(h)) / dn
+        else:
+            uf = np.arctan2(np.where(reflect, cn, k_c * sn), np.where(reflect, sn, cn))
+            uf = np.where(reflect, np.copysign(uf, z), uf)
+            scale = direction * 2.0 * omega
+            theta_dot = np.where(reflect, (scale * root) * dn, (scale * math.sqrt(h)) / dn)
+        return (2.0 * direction) * uf, theta_dot
+    # Turning point: theta keeps its side.
+    m1 = -h
+    k_c = math.sqrt(m1)
+    root_m = math.sqrt(1.0 + h)
+    h0 = _h_integral_scalar(abs(u0), h, q)
+    z = (-h0 if heads_to_top(theta0, direction) else h0) + tau
+    sn, cn, dn, reflect = _jacobi_folded(z, m1)
+    scale = side * 2.0 * omega * root_m
+    if reflect is None:
+        big_u = np.arctan2(k_c, root_m * cn)
+        theta_dot = (scale * k_c) * sn / dn
+    else:
+        big_u = np.arctan2(np.where(reflect, dn, k_c), root_m * np.where(reflect, sn, cn))
+        theta_dot = np.where(reflect, scale * np.copysign(cn, z), (scale * k_c) * sn / dn)
+    return (2.0 * side) * big_u, theta_dot
+
+
+# ---------------------------------------------------------------------------
+# reference: the former iterative sampler (comparison test and benchmark)
+# ---------------------------------------------------------------------------
+
+def _newton_sample(omega: float, theta0: float, v0: float, t: np.ndarray,
+                   h: float | None = None) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Nonlinear stance state at times ``t`` [s] by inverting the time integrals (reference).
+
+    The former live sampler: the elliptic time integral G or H (Carlson R_F)
+    inverted by a safeguarded Newton iteration to round-off, theta_dot from
+    energy conservation.  ``h`` overrides the margin (default
+    :func:`margin`), to compare with :func:`_nonlinear_sample` at one
+    energy level.  28-48 iterations per call: kept for the accuracy test and
+    ``bench/bench_core.py``, not used by the model.
+    """
+    t = np.asarray(t, dtype=float)
+    if h is None:
+        h = margin(NONLINEAR, omega, theta0, v0)
     direction = _direction(theta0, v0)
     if direction == 0:
         return np.full_like(t, theta0), np.zeros_like(t)
@@ -325,7 +546,8 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
     h0 = _h_integral_scalar(abs_u0, h, v0 * v0 / (4.0 * omega * omega)) if h < 0.0 else 0.0
     # tau = H(|u|) along the path: decreasing before the turn, increasing after.
     tau = np.abs(h0 - omega * t) if toward else h0 + omega * t
-    after_turn = (omega * t > h0) if toward else np.ones_like(t, dtype=bool)
+    # On the separatrix (h = 0) the wheel never turns: it approaches upright.
+    after_turn = ((omega * t > h0) & (h != 0.0)) if toward else np.ones_like(t, dtype=bool)
     if h == 0.0:
         # Separatrix: ln tan(|u|/2) is linear in time.
         log_tan0 = math.log(math.tan(abs_u0 / 2.0))
