@@ -21,7 +21,7 @@ relative error.
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 import mpmath as mp
 import numpy as np
 import pytest
@@ -102,7 +102,7 @@ def _check_against_mp(theta0: float, v0: float, t_max: float, n: int = 9) -> Non
     assert _rel_err(theta_dot, ref_v, ref_acc, t) <= TOL
 
 
-# Stance-like states: (theta0 [rad], theta_dot0 [rad/s], t_max [s]) with |theta| < pi/2 on [0, t_max].
+# Stance-like states (theta0 [rad], theta_dot0 [rad/s], t_max [s]), |theta| < pi/2 on [0, t_max].
 REGULAR = [
     (-0.1618, 2.3, 0.3),    # the default gait: passing upright downhill
     (0.1618, -2.3, 0.3),    # the mirror: passing uphill
@@ -124,7 +124,8 @@ def test_regular_stances_against_40_digits(theta0, v0, t_max):
 # Near the separatrix: pass (h > 0) or turn (h < 0) after lingering near upright;
 # t_max takes the wheel past the barrier and out to |theta| ~ 0.3 to 1.3 rad.
 SEPARATRIX = [(1e-6, 4.0), (1e-10, 6.5), (1e-14, 9.5),
-              (-1e-6, 3.5), (-1e-10, 7.0), (-1e-14, 10.0)]
+              (-1e-6, 3.5), (-1e-10, 7.0), (-1e-14, 10.0),
+              (1.1e-3, 2.5), (-1.1e-3, 2.2), (0.9e-3, 2.5), (-0.9e-3, 2.2)]  # at LANDEN_M1
 
 
 @pytest.mark.parametrize('h,t_max', SEPARATRIX)
@@ -188,7 +189,7 @@ def test_energy_is_conserved(theta0, v0, t_max):
 
 def _newton_comparable(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
     """
-    Samples where the Newton reference itself is accurate to ~1e-15.
+    Return the samples where the Newton reference itself is accurate to ~1e-15.
 
     It clips |u| to pi/2, stops at an absolute step of 4e-16 (relative
     error ~4e-16/|u|), and takes |theta_dot| = 2 omega sqrt(h + sin^2 u),
@@ -222,6 +223,9 @@ def test_equals_the_newton_sampler(theta0, v0, t_max):
 @settings(max_examples=150, deadline=None)
 @given(theta0=st.floats(-1.2, 1.2), v0=st.floats(-5.0, 5.0), t_max=st.floats(0.01, 3.0))
 def test_equals_the_newton_sampler_property(theta0, v0, t_max):
+    # The Newton reference fails on underflowing margins (tiny states: the
+    # tiny-excursion test covers them against 40 digits).
+    assume(abs(theta0) > 1e-6 or abs(v0) > 1e-6)
     _check_against_newton(theta0, v0, np.linspace(0.0, t_max, 33))
 
 

@@ -30,11 +30,13 @@ positive means the wheel passes theta = 0.
 from __future__ import annotations
 
 from fractions import Fraction
+import functools
 import math
 from typing import Tuple
 
 import numpy as np
-from scipy.special import ellipj, ellipkm1, elliprf
+from rimless_ros.core import jacobi
+from scipy.special import elliprf
 
 LINEAR = 'linear'
 NONLINEAR = 'nonlinear'
@@ -310,10 +312,6 @@ _TINY_ANGLE = 1e-9
 _FIXED_BITS = 128
 """Fixed-point bits of the Taylor series of sin in :func:`margin_exact`."""
 
-_LANDEN_M1 = 0.05
-"""Below this complementary parameter m1 = 1 - m the Jacobi functions come from the
-ascending Landen transformation (scipy's ellipj takes m, whose rounding loses m1)."""
-
 
 def margin_exact(omega: float, theta0: float, theta_dot0: float) -> float:
     """
@@ -357,64 +355,34 @@ def _sample_margin(omega: float, theta0: float, v0: float, q: float) -> float:
     return h
 
 
-def _jacobi_near_one(w: np.ndarray, m1: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=16)
+def _stance_setup(omega: float, theta0: float, v0: float) -> tuple:
     """
-    Return sn, cn, dn(w | m) for a small complementary parameter m1 = 1 - m > 0.
+    Return the scalar part of :func:`_nonlinear_sample` for one stance (cached).
 
-    Ascending Landen (Gauss) transformation, Abramowitz & Stegun 16.14: with
-    s = (1 - k)/(1 + k) = m1 / (1 + k)^2 (k = sqrt(m)), mu = 1 - s^2 and
-    v = w / (1 + s),
-    sn(w|m) = (1 + s) sn cn / dn,  cn(w|m) = (1 + s)/mu (dn^2 - s)/dn,
-    dn(w|m) = (1 - s)/mu (dn^2 + s)/dn  (functions of (v|mu) on the right).
-    Each step squares the complementary parameter (s^2 ~ m1^2/16) and is
-    written with m1, never 1 - m; at the last level (m1 below ~1e-17
-    sqrt(m1_0)) sn = tanh, cn = dn = sech (A&S 16.15, error m1 e^{2v}/16).
-    Relative accuracy of a few ulp for |w| <= K(m)/2, where dn^2 >= sqrt(k')
-    >> s keeps dn^2 - s free of cancellation (reflect larger arguments with
-    the quarter period, see :func:`_jacobi_folded`).
+    The live simulator samples one stance in many small batches; this is
+    computed once per stance: the branch, the phase z0 at t = 0 and the
+    Jacobi set-up (:func:`rimless_ros.core.jacobi.plan`).
     """
-    steps = []
-    mc = m1
-    limit = 4e-17 * math.sqrt(m1)
-    scale = 1.0
-    while mc > limit:
-        s = mc / (1.0 + math.sqrt(1.0 - mc)) ** 2
-        steps.append(s)
-        scale *= 1.0 + s
-        mc = s * s
-    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-        v = w / scale
-        sn = np.tanh(v)
-        dn = 1.0 / np.cosh(v)
-        cn = dn
-        for s in reversed(steps):
-            d2 = dn * dn
-            mu = 1.0 - s * s
-            sn = (1.0 + s) * sn * cn / dn
-            cn = ((1.0 + s) / mu) * (d2 - s) / dn
-            dn = ((1.0 - s) / mu) * (d2 + s) / dn
-    return sn, cn, dn
-
-
-def _jacobi_folded(z: np.ndarray, m1: float) -> tuple:
-    """
-    Return sn, cn, dn at w, and where w = K - |z| replaces z (None: nowhere).
-
-    For m1 >= :data:`_LANDEN_M1`, scipy.special.ellipj(z, 1 - m1) (rounding m
-    costs ~eps/m1 relative).  Below, :func:`_jacobi_near_one` at w = z for
-    |z| <= K/2 and at w = K - |z| beyond, K = ellipkm1(m1): the caller uses
-    the quarter-period shift sn(K - w) = cd(w), cn(K - w) = k' sd(w),
-    dn(K - w) = k' nd(w) (A&S 16.8), which keeps the small cn and dn near K
-    relatively accurate.
-    """
-    if m1 >= _LANDEN_M1:
-        sn, cn, dn, _ = ellipj(z, 1.0 - m1)
-        return sn, cn, dn, None
-    quarter = float(ellipkm1(m1))
-    reflect = np.abs(z) > 0.5 * quarter
-    w = np.where(reflect, quarter - np.abs(z), z)
-    sn, cn, dn = _jacobi_near_one(w, m1)
-    return sn, cn, dn, reflect
+    direction = _direction(theta0, v0)
+    q = v0 * v0 / (4.0 * omega * omega)
+    h = _sample_margin(omega, theta0, v0, q)
+    u0 = 0.5 * theta0
+    side = 1.0 if theta0 > 0.0 else -1.0
+    toward = heads_to_top(theta0, direction)
+    if h == 0.0:
+        return 'separatrix', side, toward, math.log(math.tan(0.5 * abs(u0)))
+    if h > 0.0:
+        # Passing, folded to u increasing: u_f = direction * u.
+        root = math.sqrt(1.0 + h)
+        uf0 = direction * u0
+        c0 = math.cos(uf0)
+        z0 = root * math.sin(uf0) * float(elliprf(h * c0 * c0, q, h))
+        m1 = h / (1.0 + h)
+        return 'passing', direction, root, z0, math.sqrt(m1), math.sqrt(h), jacobi.plan(m1)
+    h0 = _h_integral_scalar(abs(u0), h, q)
+    return ('turning', side, -h0 if toward else h0, math.sqrt(-h), math.sqrt(1.0 + h),
+            jacobi.plan(-h))
 
 
 def _nonlinear_sample(omega: float, theta0: float, v0: float,
@@ -440,14 +408,13 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
     Both are checked by substitution: d sd/dz = cd nd, d nd/dz = m sd cd,
     dn^2 = cn^2 + k'^2 sn^2.  Motion in either direction folds into these by
     the symmetry u -> -u.  Near the separatrix (m -> 1) the functions come
-    from the ascending Landen transformation and the quarter-period shift
-    (:func:`_jacobi_folded`), where for z' = K - |z|:
+    from :func:`rimless_ros.core.jacobi.folded`, which for |z| > K/2 returns
+    them at z' = K - |z|; then (quarter-period shift)
     passing u = sign(z) atan2(cn, sn)(z'), theta_dot = 2 omega sqrt(1 + h) dn(z');
     turning |u| = atan2(dn, sqrt(m) sn)(z'), |theta_dot| = 2 omega sqrt(m) cn(z').
-    h itself is refined when it cancels (:func:`_sample_margin`).
+    h itself is refined where it cancels (:func:`_sample_margin`).
     """
-    direction = _direction(theta0, v0)
-    if direction == 0:
+    if theta0 == 0.0 and v0 == 0.0:
         return np.full_like(t, theta0), np.zeros_like(t)
     if abs(theta0) < _TINY_ANGLE and abs(v0) < _TINY_ANGLE * omega:
         # sin(theta) = theta (1 - theta^2/6): below 1e-9 rad eq. (4.01) is the
@@ -455,44 +422,30 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
         theta, theta_dot = sample(LINEAR, omega, theta0, v0, t)
         if np.all(np.abs(theta) < _TINY_ANGLE):
             return theta, theta_dot
-    w2 = 4.0 * omega * omega
-    q = v0 * v0 / w2
-    h = _sample_margin(omega, theta0, v0, q)
-    u0 = 0.5 * theta0
+    setup = _stance_setup(omega, theta0, v0)
     tau = omega * t
-    side = 1.0 if theta0 > 0.0 else -1.0
-    if h == 0.0:
-        toward = heads_to_top(theta0, direction)
-        log_tan0 = math.log(math.tan(0.5 * abs(u0)))
+    if setup[0] == 'separatrix':
+        _, side, toward, log_tan0 = setup
         big_u = 2.0 * np.arctan(np.exp(log_tan0 - tau if toward else log_tan0 + tau))
         sgn = -side if toward else side
         return (2.0 * side) * big_u, (sgn * 2.0 * omega) * np.sin(big_u)
-    if h > 0.0:
-        # Passing, folded to u increasing: u_f = direction * u.
-        m1 = h / (1.0 + h)
-        k_c = math.sqrt(m1)
-        root = math.sqrt(1.0 + h)
-        uf0 = direction * u0
-        c0 = math.cos(uf0)
-        g0 = math.sin(uf0) * float(elliprf(h * c0 * c0, q, h))
-        z = root * (g0 + tau)
-        sn, cn, dn, reflect = _jacobi_folded(z, m1)
+    if setup[0] == 'passing':
+        _, direction, root, z0, k_c, root_h, plan = setup
+        z = root * tau + z0
+        sn, cn, dn, reflect = jacobi.folded(z, plan)
+        scale = direction * 2.0 * omega
         if reflect is None:
             uf = np.arctan2(k_c * sn, cn)
-            theta_dot = (direction * 2.0 * omega * math.sqrt(h)) / dn
+            theta_dot = (scale * root_h) / dn
         else:
             uf = np.arctan2(np.where(reflect, cn, k_c * sn), np.where(reflect, sn, cn))
             uf = np.where(reflect, np.copysign(uf, z), uf)
-            scale = direction * 2.0 * omega
-            theta_dot = np.where(reflect, (scale * root) * dn, (scale * math.sqrt(h)) / dn)
+            theta_dot = np.where(reflect, (scale * root) * dn, (scale * root_h) / dn)
         return (2.0 * direction) * uf, theta_dot
     # Turning point: theta keeps its side.
-    m1 = -h
-    k_c = math.sqrt(m1)
-    root_m = math.sqrt(1.0 + h)
-    h0 = _h_integral_scalar(abs(u0), h, q)
-    z = (-h0 if heads_to_top(theta0, direction) else h0) + tau
-    sn, cn, dn, reflect = _jacobi_folded(z, m1)
+    _, side, z0, k_c, root_m, plan = setup
+    z = tau + z0
+    sn, cn, dn, reflect = jacobi.folded(z, plan)
     scale = side * 2.0 * omega * root_m
     if reflect is None:
         big_u = np.arctan2(k_c, root_m * cn)
