@@ -74,6 +74,7 @@ import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
+from rimless_ros.core import flows
 from rimless_ros.core import hybrid as model
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
@@ -93,6 +94,10 @@ TARGET_REL_ERR = 1e-12
 TARGET_SWEEP_S = 1.0
 IVP_TOL = 1e-10
 MP_DIGITS = 40
+TARGET_SAMPLE_US = 3.0
+TARGET_SAMPLE_RATIO = 30.0
+SAMPLE_BATCHES = (1, 10, 1000)
+TARGET_BATCH = 10  # the simulator node's default burst_limit at real_time_factor 0
 
 
 # ---------------------------------------------------------------------------
@@ -396,6 +401,95 @@ def bench_sweep(omega: float, n: int, n_base: int, repeats: int) -> Dict[str, ob
     return out
 
 
+def sampling_stances(params: WheelParams) -> Dict[str, model.Stance]:
+    """
+    Return the nonlinear stances of part 4, from theta^+ (one per sampler path).
+
+    passing: the default gait (h ~ 0.13, scipy ellipj); turning: a roll-back
+    at 0.6 x the speed that just passes (h ~ -4e-3, ellipj); near separatrix:
+    a roll-back with h ~ -1e-6 (the Landen form, exact margin).
+    """
+    v_pass = 2.0 * params.omega * math.sqrt(-flows.margin(
+        flows.NONLINEAR, params.omega, params.theta_plus, 0.0))
+    speeds = {'passing': model.default_theta_dot0(params, flows.NONLINEAR),
+              'turning': 0.6 * v_pass,
+              'near separatrix': 2.0 * params.omega * math.sqrt(
+                  math.sin(params.theta_plus / 2.0) ** 2 - 1e-6)}
+    return {name: model.solve_stance(params, flows.NONLINEAR, 0.0, params.theta_plus, v)
+            for name, v in speeds.items()}
+
+
+def _sampling_diff(st: model.Stance) -> Tuple[float, float]:
+    """Return the max relative difference (theta, theta_dot) of the new and Newton samplers.
+
+    On 1000 instants over the stance, at the same margin h; relative to
+    |x_newton| + |dx_newton/dt| t 2^-52 (the rounding of the input time).
+    """
+    omega = st.params.omega
+    t = np.linspace(0.0, st.duration, 1000)
+    h = flows._sample_margin(omega, st.theta0, st.theta_dot0,
+                             st.theta_dot0 ** 2 / (4.0 * omega * omega))
+    new = flows.sample(flows.NONLINEAR, omega, st.theta0, st.theta_dot0, t)
+    ref = flows._newton_sample(omega, st.theta0, st.theta_dot0, t, h=h)
+    rates = (ref[1], omega * omega * np.sin(ref[0]))
+    return tuple(float(np.max(np.abs(a - b) / (np.abs(b) + np.abs(r) * t * 2.0 ** -52)))
+                 for a, b, r in zip(new, ref, rates))
+
+
+def bench_sampling(params: WheelParams, repeats: int) -> Dict[str, object]:
+    """
+    Time the live nonlinear sampler (flows.sample) against the former Newton sampler.
+
+    Per stance and batch size n (samples per call), interleaved rounds of
+    both; us per sample, min and median over the rounds.  ``new`` clears the
+    per-stance set-up cache before every call (a stance sampled once: the
+    conservative case), ``new_warm`` keeps it (a stance sampled in many
+    bursts, as in the simulator).
+    """
+    out: Dict[str, object] = {'batches': list(SAMPLE_BATCHES), 'target_batch': TARGET_BATCH,
+                              'target_us': TARGET_SAMPLE_US,
+                              'target_ratio': TARGET_SAMPLE_RATIO}
+    for name, st in sampling_stances(params).items():
+        omega, th0, v0 = st.params.omega, st.theta0, st.theta_dot0
+        rows = {}
+        for n in SAMPLE_BATCHES:
+            t = np.linspace(0.0, st.duration, n) if n > 1 else np.array([0.37 * st.duration])
+            calls = {'new': max(1, 4000 // n), 'new_warm': max(1, 4000 // n),
+                     'newton': max(1, 100 // n)}
+
+            def run(kind: str, k: int, t: np.ndarray = t) -> None:
+                for _ in range(k):
+                    if kind == 'new':
+                        flows._stance_setup.cache_clear()
+                    if kind == 'newton':
+                        flows._newton_sample(omega, th0, v0, t)
+                    else:
+                        flows.sample(flows.NONLINEAR, omega, th0, v0, t)
+
+            times: Dict[str, List[float]] = {kind: [] for kind in calls}
+            for kind, k in calls.items():
+                run(kind, 1)
+            for _ in range(repeats):
+                for kind, k in calls.items():
+                    start = time.perf_counter()
+                    run(kind, k)
+                    times[kind].append((time.perf_counter() - start) / (k * n) * 1e6)
+            row = {f'{kind}_us_{stat}': float(fn(v)) for kind, v in times.items()
+                   for stat, fn in (('min', np.min), ('median', np.median))}
+            row['ratio_min'] = row['newton_us_min'] / row['new_us_min']
+            row['ratio_median'] = row['newton_us_median'] / row['new_us_median']
+            row['met'] = bool(row['new_us_median'] <= TARGET_SAMPLE_US
+                              and row['ratio_median'] >= TARGET_SAMPLE_RATIO)
+            rows[str(n)] = row
+        d_theta, d_rate = _sampling_diff(st)
+        out[name] = {'margin': flows.margin(flows.NONLINEAR, omega, th0, v0),
+                     'rows': rows, 'max_rel_diff_theta': d_theta,
+                     'max_rel_diff_theta_dot': d_rate,
+                     'met': rows[str(TARGET_BATCH)]['met']}
+    out['met'] = all(out[name]['met'] for name in sampling_stances(params))
+    return out
+
+
 # ---------------------------------------------------------------------------
 # report
 # ---------------------------------------------------------------------------
@@ -481,6 +575,25 @@ def print_table(report: Dict[str, object]) -> None:
     print(f"(vectorized vs loop, max rel. diff: linear {d['linear']:.1e}, "
           f"nonlinear {d['nonlinear']:.1e})")
     print()
+    sa = report['sampling']
+    print('4. nonlinear sampling: us per sample, flows.sample (new: Jacobi elliptic) vs the '
+          f"Newton sampler, n samples per call; min / median of {c['repeats']}; target "
+          f"<= {sa['target_us']:g} us and >= {sa['target_ratio']:.0f}x at n = "
+          f"{sa['target_batch']} (median)")
+    print(f"{'stance':<16} {'h':>9} {'n':>5} {'new':>13} {'new (warm)':>13} {'Newton':>15} "
+          f"{'ratio':>13}")
+    for name in (k for k in sa if isinstance(sa[k], dict)):
+        e = sa[name]
+        for n, r in e['rows'].items():
+            flag = f"  {mark(r['met'])}" if int(n) == sa['target_batch'] else ''
+            print(f"{name:<16} {e['margin']:>9.2e} {n:>5} {r['new_us_min']:>6.2f} / "
+                  f"{r['new_us_median']:<5.2f} {r['new_warm_us_min']:>6.2f} / "
+                  f"{r['new_warm_us_median']:<5.2f} {r['newton_us_min']:>7.1f} / "
+                  f"{r['newton_us_median']:<6.1f} {r['ratio_min']:>5.0f}x / "
+                  f"{r['ratio_median']:<4.0f}x{flag}")
+        print(f"{'':<16} max rel. diff new vs Newton (same h, 1000 instants): theta "
+              f"{e['max_rel_diff_theta']:.1e}, theta_dot {e['max_rel_diff_theta_dot']:.1e}")
+    print()
     print('all targets met' if report['targets_met'] else 'some targets MISSED')
 
 
@@ -509,8 +622,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     report['speed'] = bench_speed(params, steps_ours, steps_ivp, repeats)
     report['accuracy'] = bench_accuracy(params, impacts)
     report['sweep'] = bench_sweep(params.omega, n_grid, n_base, repeats)
+    report['sampling'] = bench_sampling(params, max(repeats, 3))
     report['targets_met'] = bool(
         all(report['speed'][n]['met'] for n in MODELS)
+        and report['sampling']['met']
         and all(report['accuracy'][n]['met'] for n in MODELS)
         and all(report['sweep'][k]['met'] for k in ('t_star', 't_nonlinear', 'sweep')))
     if args.json:

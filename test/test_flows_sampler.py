@@ -197,9 +197,9 @@ def _newton_comparable(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
     its own error reaches 3e-12 to 7e-11 (against the 40-digit reference,
     which the new sampler meets to ~4e-15 there): compared only down to 1e-6.
     """
-    s2 = np.sin(theta / 2.0) ** 2
     q = theta_dot ** 2 / (4.0 * OMEGA ** 2)
-    return (np.abs(theta) < 1.4) & (np.abs(theta) > 2e-3) & (q > 1e-3 * s2)
+    # Its 4e-16 error in u moves q = theta_dot^2/(4 omega^2) by sin(theta) 4e-16.
+    return (np.abs(theta) < 1.4) & (np.abs(theta) > 2e-3) & (q > 1e-2 * np.abs(np.sin(theta)))
 
 
 def _check_against_newton(theta0: float, v0: float, t: np.ndarray) -> int:

@@ -379,7 +379,8 @@ def _stance_setup(omega: float, theta0: float, v0: float) -> tuple:
         c0 = math.cos(uf0)
         z0 = root * math.sin(uf0) * float(elliprf(h * c0 * c0, q, h))
         m1 = h / (1.0 + h)
-        return 'passing', direction, root, z0, math.sqrt(m1), math.sqrt(h), jacobi.plan(m1)
+        return ('passing', direction, root, root * omega, z0, math.sqrt(m1), math.sqrt(h),
+                jacobi.plan(m1))
     h0 = _h_integral_scalar(abs(u0), h, q)
     return ('turning', side, -h0 if toward else h0, math.sqrt(-h), math.sqrt(1.0 + h),
             jacobi.plan(-h))
@@ -423,15 +424,15 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
         if np.all(np.abs(theta) < _TINY_ANGLE):
             return theta, theta_dot
     setup = _stance_setup(omega, theta0, v0)
-    tau = omega * t
     if setup[0] == 'separatrix':
         _, side, toward, log_tan0 = setup
+        tau = omega * t
         big_u = 2.0 * np.arctan(np.exp(log_tan0 - tau if toward else log_tan0 + tau))
         sgn = -side if toward else side
         return (2.0 * side) * big_u, (sgn * 2.0 * omega) * np.sin(big_u)
     if setup[0] == 'passing':
-        _, direction, root, z0, k_c, root_h, plan = setup
-        z = root * tau + z0
+        _, direction, root, rate, z0, k_c, root_h, plan = setup
+        z = rate * t + z0
         sn, cn, dn, reflect = jacobi.folded(z, plan)
         scale = direction * 2.0 * omega
         if reflect is None:
@@ -444,7 +445,7 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
         return (2.0 * direction) * uf, theta_dot
     # Turning point: theta keeps its side.
     _, side, z0, k_c, root_m, plan = setup
-    z = tau + z0
+    z = omega * t + z0
     sn, cn, dn, reflect = jacobi.folded(z, plan)
     scale = side * 2.0 * omega * root_m
     if reflect is None:
