@@ -420,7 +420,8 @@ def sampling_stances(params: WheelParams) -> Dict[str, model.Stance]:
 
 
 def _sampling_diff(st: model.Stance) -> Tuple[float, float]:
-    """Return the max relative difference (theta, theta_dot) of the new and Newton samplers.
+    """
+    Return the max relative difference (theta, theta_dot) of the new and Newton samplers.
 
     On 1000 instants over the stance, at the same margin h; relative to
     |x_newton| + |dx_newton/dt| t 2^-52 (the rounding of the input time).
