@@ -58,7 +58,8 @@ def near_one(w: np.ndarray, steps: List[float],
 
     With s = (1 - k)/(1 + k), mu = 1 - s^2 the next parameter, v = w/(1 + s):
     sn(w|m) = (1 + s) sn cn / dn, cn(w|m) = (1 + s)/mu (dn^2 - s)/dn,
-    dn(w|m) = (1 - s)/mu (dn^2 + s)/dn, the functions on the right of (v|mu);
+    dn(w|m) = (1 - s)/mu (dn^2 + s)/dn, the functions on the right of (v|mu)
+    ((1 + s)/mu = 1/(1 - s), (1 - s)/mu = 1/(1 + s));
     at the deepest level sn = tanh, cn = dn = sech.  ``steps`` deepest first,
     ``scale`` = prod(1 + s) (from :func:`plan`).  A few ulp relative for
     |w| <= K/2, where dn^2 >= sqrt(k') >> s: dn^2 - s never cancels.
@@ -69,11 +70,12 @@ def near_one(w: np.ndarray, steps: List[float],
         dn = 1.0 / np.cosh(v)
         cn = dn
         for s in steps:
+            # (dn^2 -+ s)/dn = dn -+ s/dn
             r = 1.0 / dn
-            d2 = dn * dn
+            s_r = s * r
             sn = ((1.0 + s) * sn) * (cn * r)
-            cn = ((1.0 + s) / (1.0 - s * s)) * (d2 - s) * r
-            dn = ((1.0 - s) / (1.0 - s * s)) * (d2 + s) * r
+            cn = (1.0 / (1.0 - s)) * (dn - s_r)
+            dn = (1.0 / (1.0 + s)) * (dn + s_r)
     return sn, cn, dn
 
 
