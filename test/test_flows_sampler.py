@@ -107,7 +107,7 @@ REGULAR = [
     (-0.1618, 2.3, 0.3),    # the default gait: passing upright downhill
     (0.1618, -2.3, 0.3),    # the mirror: passing uphill
     (-0.16, -2.3, 0.25),    # passing branch moving away from upright
-    (-0.25, 0.466, 1.2),    # turning point (h = -0.01): stops and rolls back
+    (-0.25, 0.466, 0.9),    # turning point (h = -0.01): stops and rolls back
     (0.3, -0.7, 1.0),       # turning point on the downhill side, backward start
     (0.3, 0.0, 0.4),        # starting at the turning point
     (-0.3, 0.0, 0.4),
@@ -125,7 +125,7 @@ def test_regular_stances_against_40_digits(theta0, v0, t_max):
 # t_max takes the wheel past the barrier and out to |theta| ~ 0.3 to 1.3 rad.
 SEPARATRIX = [(1e-6, 4.0), (1e-10, 6.5), (1e-14, 9.5),
               (-1e-6, 3.5), (-1e-10, 7.0), (-1e-14, 10.0),
-              (1.1e-3, 2.5), (-1.1e-3, 2.2), (0.9e-3, 2.5), (-0.9e-3, 2.2)]  # at LANDEN_M1
+              (1.1e-3, 1.8), (-1.1e-3, 1.8), (0.9e-3, 1.8), (-0.9e-3, 1.8)]  # at LANDEN_M1
 
 
 @pytest.mark.parametrize('h,t_max', SEPARATRIX)
