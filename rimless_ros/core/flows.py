@@ -29,7 +29,6 @@ positive means the wheel passes theta = 0.
 
 from __future__ import annotations
 
-from fractions import Fraction
 import functools
 import math
 from typing import Tuple
@@ -317,16 +316,19 @@ def margin_exact(omega: float, theta0: float, theta_dot0: float) -> float:
     """
     Return the nonlinear margin h = theta_dot0^2/(4 omega^2) - sin^2(theta0/2) [-], rounded once.
 
-    Exact rational arithmetic on the float inputs, sin^2 from its Taylor series
+    Exact integer arithmetic on the float inputs, sin^2 from its Taylor series
     in 128-bit fixed point (relative error ~1e-37).  Near the separatrix
     (|h| << sin^2(theta0/2)) the float difference of :func:`margin` loses
     digits, and the motion past (or back from) the mid-stance barrier depends
     on h relatively: its condition number there is ~sin^2(theta0/2) / |h|.
     For |theta0| <= 2 pi.
     """
-    x2 = Fraction(theta0) ** 2 / 4
+    # Integers throughout: theta0 = a/b, theta_dot0 = c/d, omega = e/f exactly.
+    a, b = theta0.as_integer_ratio()
+    c, d = theta_dot0.as_integer_ratio()
+    e, f = omega.as_integer_ratio()
     one = 1 << _FIXED_BITS
-    big_x2 = (x2.numerator << _FIXED_BITS) // x2.denominator
+    big_x2 = (a * a << _FIXED_BITS) // (4 * b * b)  # (theta0/2)^2 in fixed point
     # sin(x)/x = sum_k (-x^2)^k / (2k+1)!, every term truncated by < 1 unit.
     term = one
     series = one
@@ -335,8 +337,9 @@ def margin_exact(omega: float, theta0: float, theta_dot0: float) -> float:
         term = (term * big_x2 >> _FIXED_BITS) // ((2 * k) * (2 * k + 1))
         series += -term if k % 2 else term
         k += 1
-    q = Fraction(theta_dot0) ** 2 / (4 * Fraction(omega) ** 2)
-    return float(q - x2 * Fraction(series * series, one * one))
+    # h = c^2 f^2 / (4 d^2 e^2) - a^2 series^2 / (4 b^2 one^2); int / int rounds once.
+    num = (c * f * b * one) ** 2 - (a * series * d * e) ** 2
+    return num / (4 * (d * e * b * one) ** 2)
 
 
 def _sample_margin(omega: float, theta0: float, v0: float, q: float) -> float:
@@ -381,7 +384,10 @@ def _stance_setup(omega: float, theta0: float, v0: float) -> tuple:
         m1 = h / (1.0 + h)
         return ('passing', direction, root, root * omega, z0, math.sqrt(m1), math.sqrt(h),
                 jacobi.plan(m1))
-    h0 = _h_integral_scalar(abs(u0), h, q)
+    # H(|u0|) of :func:`_h_integral`, with math on floats (cheaper than numpy scalars).
+    s0 = math.sin(u0)
+    c0 = math.cos(u0)
+    h0 = math.sqrt(q) * float(elliprf(-h * c0 * c0, -h * (1.0 + h), (1.0 + h) * s0 * s0))
     return ('turning', side, -h0 if toward else h0, math.sqrt(-h), math.sqrt(1.0 + h),
             jacobi.plan(-h))
 

@@ -65,15 +65,21 @@ def near_one(w: np.ndarray, steps: List[float],
     |w| <= K/2, where dn^2 >= sqrt(k') >> s: dn^2 - s never cancels.
     """
     with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-        v = w / scale
+        v = w * (1.0 / scale)
+        r = np.cosh(v)  # 1/dn at the deepest level
         sn = np.tanh(v)
-        dn = 1.0 / np.cosh(v)
-        cn = dn
+        dn = 1.0 / r
+        if not steps:
+            return sn, dn, dn
+        cn = None  # = dn at the deepest level: cn/dn = 1 in the first sn update
         for s in steps:
             # (dn^2 -+ s)/dn = dn -+ s/dn
-            r = 1.0 / dn
+            if cn is None:
+                sn = (1.0 + s) * sn
+            else:
+                r = 1.0 / dn
+                sn = ((1.0 + s) * sn) * (cn * r)
             s_r = s * r
-            sn = ((1.0 + s) * sn) * (cn * r)
             cn = (1.0 / (1.0 - s)) * (dn - s_r)
             dn = (1.0 / (1.0 + s)) * (dn + s_r)
     return sn, cn, dn
