@@ -8,7 +8,7 @@ Every ratio compares two measurements made in the same run (best of N after a
 warm-up, ``time.perf_counter``; the speed candidates are timed interleaved,
 see :func:`best_times`).
 
-Three parts, all at the same (alpha, phi) = (pi/6, 0.1) rad, g = 9.81 m/s^2,
+Four parts, all at the same (alpha, phi) = (pi/6, 0.1) rad, g = 9.81 m/s^2,
 l = 1 m, theta_dot0 = :func:`rimless_ros.core.hybrid.default_theta_dot0`:
 
 1. speed, impacts (steps) per second of what a user calls:
@@ -33,6 +33,18 @@ l = 1 m, theta_dot0 = :func:`rimless_ros.core.hybrid.default_theta_dot0`:
    (``theory.step_period_nonlinear_raw``) and the whole ``theory.sweep``;
    baseline: a Python loop of ``theory.step_period(WheelParams(...), model)``
    over a 50 x 50 subgrid, scaled by the cell count.  Target: <= 1 s each.
+4. nonlinear sampling inside a stance: us per sample of ``flows.sample``
+   (exact, Jacobi elliptic functions) next to the former Newton sampler
+   (``flows._newton_sample``), interleaved, min and median of the rounds,
+   for n = 1, 10 (the simulator's burst_limit at real_time_factor 0) and
+   1000 samples per call, on three stances from theta^+: the gait
+   (passing, h ~ 0.13), a roll-back (turning, h ~ -4e-3) and a roll-back
+   near the separatrix (h = -1e-6: Landen form and exact margin); ``new``
+   clears the per-stance set-up cache before every call, ``new (warm)``
+   keeps it.  Also the max relative difference of the two samplers at the
+   same h on 1000 instants (the new one against 40 digits:
+   test/test_flows_sampler.py).  Target at n = 10 (median, ``new``):
+   <= 3 us per sample and >= 30x the Newton sampler.
 
 JSON keys (``--json`` prints one object instead of the table):
 
@@ -57,6 +69,14 @@ JSON keys (``--json`` prints one object instead of the table):
   (``theory.sweep``): ``seconds``, ``baseline_seconds_scaled``, ``ratio``
   (baseline / ours), ``met``; ``baseline_max_rel_diff`` per model (vectorized
   against the loop where both exist; a sanity check, should be ~1e-16);
+- ``sampling``: ``batches``, ``target_batch``, ``target_us``,
+  ``target_ratio``, ``met``, and per stance (``passing``, ``turning``,
+  ``near separatrix``): ``margin`` (h), ``max_rel_diff_theta``,
+  ``max_rel_diff_theta_dot`` (new vs Newton, same h), ``met`` (at
+  ``target_batch``), ``rows`` keyed by n: ``new_us_min``,
+  ``new_us_median``, ``new_warm_us_min``, ``new_warm_us_median``,
+  ``newton_us_min``, ``newton_us_median`` (us per sample), ``ratio_min``,
+  ``ratio_median`` (Newton / new), ``met``;
 - ``targets_met``: bool, all of the above.
 """
 
@@ -591,7 +611,7 @@ def print_table(report: Dict[str, object]) -> None:
                   f"{r['new_us_median']:<5.2f} {r['new_warm_us_min']:>6.2f} / "
                   f"{r['new_warm_us_median']:<5.2f} {r['newton_us_min']:>7.1f} / "
                   f"{r['newton_us_median']:<6.1f} {r['ratio_min']:>5.0f}x / "
-                  f"{r['ratio_median']:<4.0f}x{flag}")
+                  f"{r['ratio_median']:.0f}x{flag}")
         print(f"{'':<16} max rel. diff new vs Newton (same h, 1000 instants): theta "
               f"{e['max_rel_diff_theta']:.1e}, theta_dot {e['max_rel_diff_theta_dot']:.1e}")
     print()
