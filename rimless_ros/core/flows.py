@@ -427,7 +427,8 @@ def _nonlinear_sample(omega: float, theta0: float, v0: float,
         # sin(theta) = theta (1 - theta^2/6): below 1e-9 rad eq. (4.01) is the
         # linear eq. (4.015) to 2e-19 relative, and h would underflow.
         theta, theta_dot = sample(LINEAR, omega, theta0, v0, t)
-        if np.all(np.abs(theta) < _TINY_ANGLE):
+        if np.all(np.abs(theta) < _TINY_ANGLE) or (theta0 * theta0 == 0.0 and v0 * v0 == 0.0):
+            # (Or h underflows to 0: the linear form is the only one left.)
             return theta, theta_dot
     setup = _stance_setup(omega, theta0, v0)
     if setup[0] == 'separatrix':
