@@ -23,8 +23,10 @@ data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
     ('share/' + package_name, ['package.xml']),
 ]
-for subdir, pattern in (('config', 'config/*.yaml'), ('launch', 'launch/*.launch.py')):
-    matches = _files(pattern)
+# config/*.xml: the Fast DDS profiles (fastdds_loopback.xml, docs/network.md).
+for subdir, patterns in (('config', ('config/*.yaml', 'config/*.xml')),
+                         ('launch', ('launch/*.launch.py',))):
+    matches = sorted(path for pattern in patterns for path in _files(pattern))
     if matches:
         data_files.append((os.path.join('share', package_name, subdir), matches))
 
