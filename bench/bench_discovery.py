@@ -5,9 +5,11 @@ A script, not a test.  Per configuration and run (fresh processes each time):
 
 1. a subscriber process creates its node and a reliable std_msgs/Float64
    subscription and says READY;
-2. then a publisher process starts: t0 just before ``rclpy.init`` (the
-   participant), t_created after ``create_publisher``; it publishes every 5 ms
-   and notes t_matched when ``get_subscription_count() >= 1``;
+2. ``gap`` seconds later (``--gaps``, default 0 and 1 s: processes that come up
+   together, and one that comes up after the other's initial announcements
+   ended, as the demo's nodes under load) a publisher process starts: t0 just
+   before ``rclpy.init`` (the participant), t_created after ``create_publisher``;
+   it publishes every 5 ms and notes t_matched when ``get_subscription_count() >= 1``;
 3. the subscriber notes the arrival of its first message.
 
 All times are ``time.monotonic()`` (CLOCK_MONOTONIC, one clock for all
@@ -17,12 +19,12 @@ matched), ``first`` = first message - t_created, ``init`` = t_created - t0.
 
 Configurations: ``localhost`` = no profile, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 (the previous default); ``profile`` = config/fastdds_loopback.xml as shipped;
-variants of the profile with other initial-announcement settings (``count`` x
-``period``) and ``fastdds-default`` = the profile without its discovery
-timing (Fast DDS's 5 x 100 ms).  The 1-min load average is printed next to
-each configuration.
+variants of the profile (VARIANTS: other initial announcements ``count`` x
+``period``, periodic ``leaseAnnouncement``, no shared memory) and
+``fastdds-default`` = the profile without its discovery timing (Fast DDS's
+5 x 0.1 s, then every 3 s).  The 1-min load average is printed next to each row.
 
-Run: ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_discovery.py [--runs 10]
+Run: ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_discovery.py [--runs 10] [--only NAME]
 """
 
 import argparse
@@ -46,8 +48,10 @@ VARIANTS = {
     '40 x 0.01 s': (40, 0.01, None),
     'lease announcement 0.5 s': (None, None, 0.5),
     '30 x 0.1 s, lease announcement 1 s': (30, 0.1, 1.0),
+    '30 x 0.1 s, no SHM': (30, 0.1, None, False),
 }
-"""Profile variants: (initial announcements count, period [s], lease announcement [s])."""
+"""Profile variants: (initial announcements count, period [s], lease announcement [s],
+shared memory)."""
 
 
 def _child_sub():
@@ -121,14 +125,19 @@ def _fail(what, err):
     print(f'  run failed: {what}' + (f' ({tail[-1]})' if tail else ''), file=sys.stderr)
 
 
-def one_run(env):
-    """Return (init, match, first) [s] of one subscriber/publisher pair (None on failure)."""
+def one_run(env, gap):
+    """
+    Return (init, match, first) [s] of one subscriber/publisher pair (None on failure).
+
+    The publisher starts ``gap`` [s] after the subscriber is ready.
+    """
     pub = None
     with tempfile.TemporaryFile() as err:
         sub = _start('sub', env, err)
         try:
             if sub.stdout.readline().strip() != 'READY':
                 return _fail('subscriber not ready', err)
+            time.sleep(gap)  # the scenario: the second process comes up this much later
             pub = _start('pub', env, err)
             times = _read_json(pub)
             if not times:
@@ -150,16 +159,23 @@ def _duration(parent, tag, seconds):
     ET.SubElement(elem, f'{{{NS}}}nanosec').text = str(round((seconds % 1) * 1e9))
 
 
-def profile_variant(path, count, period, lease_announcement=None):
+def profile_variant(path, count, period, lease_announcement=None, shm=True):
     """
-    Write a copy of the profile with other discovery timing.
+    Write a copy of the profile with other discovery timing or without shared memory.
 
     ``count`` x ``period`` [s] initial announcements (count None: Fast DDS's
-    default), ``lease_announcement`` [s] the periodic announcement (None: default 3 s).
+    default), ``lease_announcement`` [s] the periodic announcement (None: default 3 s),
+    ``shm`` False: UDP on loopback only.
     """
     ET.register_namespace('', NS)
     tree = ET.parse(dds_profile.profile_path())
-    builtin = tree.getroot().find(f'.//{{{NS}}}participant/{{{NS}}}rtps/{{{NS}}}builtin')
+    rtps = tree.getroot().find(f'.//{{{NS}}}participant/{{{NS}}}rtps')
+    if not shm:
+        user = rtps.find(f'{{{NS}}}userTransports')
+        for tid in list(user):
+            if 'shm' in tid.text:
+                user.remove(tid)
+    builtin = rtps.find(f'{{{NS}}}builtin')
     disc = builtin.find(f'{{{NS}}}discovery_config')
     if disc is not None:
         builtin.remove(disc)
@@ -200,6 +216,10 @@ def _fmt(values):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--runs', type=int, default=10)
+    parser.add_argument('--gaps', type=float, nargs='+', default=[0.0, 1.0],
+                        help='seconds between subscriber ready and publisher start')
+    parser.add_argument('--only', action='append', default=[],
+                        help='run only configurations whose name contains this (repeatable)')
     parser.add_argument('--child', choices=('sub', 'pub'))
     args = parser.parse_args()
     if args.child == 'sub':
@@ -207,16 +227,19 @@ def main():
     if args.child == 'pub':
         return _child_pub()
     print(f'{args.runs} runs per configuration; times [s] min median max')
-    print(f'{"configuration":32s} {"load":>5s} | {"init":^20s} | {"match":^20s} | '
-          f'{"first message":^20s} | failed')
+    print(f'{"configuration":38s} {"gap":>4s} {"load":>5s} | {"init":^20s} | '
+          f'{"match":^20s} | {"first message":^20s} | failed')
     with tempfile.TemporaryDirectory(prefix='rimless-bench-discovery-') as tmp:
         for name, env in configurations(tmp):
-            load = os.getloadavg()[0]
-            rows = [one_run(env) for _ in range(args.runs)]
-            ok = [r for r in rows if r is not None]
-            print(f'{name:32s} {load:5.2f} | {_fmt([r[0] for r in ok])} | '
-                  f'{_fmt([r[1] for r in ok])} | {_fmt([r[2] for r in ok])} | '
-                  f'{len(rows) - len(ok)}', flush=True)
+            if args.only and not any(text in name for text in args.only):
+                continue
+            for gap in args.gaps:
+                load = os.getloadavg()[0]
+                rows = [one_run(env, gap) for _ in range(args.runs)]
+                ok = [r for r in rows if r is not None]
+                print(f'{name:38s} {gap:4.1f} {load:5.2f} | {_fmt([r[0] for r in ok])} | '
+                      f'{_fmt([r[1] for r in ok])} | {_fmt([r[2] for r in ok])} | '
+                      f'{len(rows) - len(ok)}', flush=True)
 
 
 if __name__ == '__main__':

@@ -235,7 +235,12 @@ class NetnsPair:
 
 @pytest.fixture
 def netns(tmp_path):
-    """Two fresh network namespaces (root only, else skipped with the reason)."""
+    """
+    Two fresh network namespaces (root only, else skipped with the reason).
+
+    Tests request it before ``children``, so the children are stopped first and the
+    namespaces deleted after them.
+    """
     if not sys.platform.startswith('linux'):
         pytest.skip('network namespaces are Linux only')
     if os.geteuid() != 0:
@@ -409,7 +414,7 @@ def _alpha_in_a(children, netns, env: Dict[str, str]) -> float:
     return children.result(probe, PROBE_TIMEOUT + 30)['alpha']
 
 
-def test_control_localhost_range_alone_is_reachable(children, netns):
+def test_control_localhost_range_alone_is_reachable(netns, children):
     """Without the profile (the previous default) the intruder sets alpha: the leak is seen."""
     env = previous_default_env()
     sim = children.start('simulator_A', netns.cmd('A', SIMULATOR + sim_args(alpha=ALPHA)), env)
@@ -420,7 +425,7 @@ def test_control_localhost_range_alone_is_reachable(children, netns):
     assert sim.poll() is None, children.output(sim)
 
 
-def test_loopback_profile_blocks_remote_peer(children, netns):
+def test_loopback_profile_blocks_remote_peer(netns, children):
     env = loopback_env()
     sim = children.start('simulator_A', netns.cmd('A', SIMULATOR + sim_args(alpha=ALPHA)), env)
     seen = _intrude(children, netns, 'intruder_B', ATTACK_TIMEOUT)
@@ -434,7 +439,7 @@ def test_loopback_profile_blocks_remote_peer(children, netns):
 
 # -- (b) the documented multi-host settings walk across the namespaces -----
 
-def test_multihost_settings_walk_across_namespaces(children, netns):
+def test_multihost_settings_walk_across_namespaces(netns, children):
     def env_of(key: str) -> Dict[str, str]:
         other = 'B' if key == 'A' else 'A'
         return dds_profile.ros_env(os.environ, multihost=True, static_peers=[netns.addr[other]])
