@@ -420,6 +420,7 @@ def test_control_localhost_range_alone_is_reachable(netns, children):
     sim = children.start('simulator_A', netns.cmd('A', SIMULATOR + sim_args(alpha=ALPHA)), env)
     seen = _intrude(children, netns, 'intruder_B', CONTROL_TIMEOUT)
     assert seen['set_ok'] is True, seen
+    assert 'simulator' in seen['nodes'], seen
     assert set(SIMULATOR_TOPICS) & set(seen['topics']), seen
     assert _alpha_in_a(children, netns, env) == ALPHA_INTRUDER
     assert sim.poll() is None, children.output(sim)
@@ -475,19 +476,23 @@ def probe_intrude(timeout: float, alpha: float) -> dict:
     topics_seen: List[str] = []
     nodes_seen: List[str] = []
     ready, set_ok = False, None
-    while time.monotonic() - start < timeout:
+    give_up = start + timeout
+    while time.monotonic() < give_up:
         rclpy.spin_once(node, timeout_sec=0.1)
         topics_seen = sorted(t for t, _ in node.get_topic_names_and_types()
                              if t in SIMULATOR_TOPICS or t.startswith('/rimless'))
         nodes_seen = sorted(n for n in node.get_node_names() if n != 'intruder')
-        ready = client.service_is_ready()
-        if ready:
+        ready = ready or client.service_is_ready()
+        if ready and set_ok is None:
             value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=alpha)
             future = client.call_async(SetParameters.Request(
                 parameters=[Parameter(name='alpha', value=value)]))
             rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
             result = future.result()
             set_ok = bool(result and result.results and result.results[0].successful)
+            # Reached: a few seconds more to list the topics too (graph updates trickle in).
+            give_up = min(give_up, time.monotonic() + 5.0)
+        if set_ok is not None and topics_seen:
             break
     elapsed = time.monotonic() - start
     node.destroy_node()
