@@ -6,8 +6,9 @@
 #   make test-jazzy  same against ROS 2 Jazzy in .venv-jazzy (TESTS=... works there too)
 #   make params      regenerate config/rimless.yaml and docs/ros.md's parameter tables
 #
-# Every process that starts a ROS node gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
-# each test run gets a random ROS_DOMAIN_ID (1..100) and a temporary ROS_LOG_DIR.
+# Every process that starts a ROS node gets the loopback-only Fast DDS profile
+# (config/fastdds_loopback.xml, docs/network.md), each test run gets a random
+# ROS_DOMAIN_ID (1..100) and a temporary ROS_LOG_DIR.
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -20,7 +21,13 @@ VENV := .venv
 VENV_JAZZY := .venv-jazzy
 LINT_PATHS := rimless_ros test bench launch setup.py
 
-export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# Loopback-only DDS (docs/network.md): SYSTEM_DEFAULT keeps rmw_fastrtps from replacing
+# the profile's transports (LOCALHOST would bind UDP on 0.0.0.0).  Fast DDS 2.x (Jazzy)
+# reads FASTRTPS_DEFAULT_PROFILES_FILE, 3.x (Kilted) FASTDDS_DEFAULT_PROFILES_FILE.
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
+export ROS_AUTOMATIC_DISCOVERY_RANGE := SYSTEM_DEFAULT
+unexport ROS_STATIC_PEERS ROS_LOCALHOST_ONLY FASTDDS_BUILTIN_TRANSPORTS FASTRTPS_DEFAULT_PROFILES_FILE
 
 DEPS := setup.py setup.cfg package.xml requirements/base.txt requirements/test.txt
 KILTED_DEPS := $(DEPS) requirements/ros-kilted.txt constraints/kilted.txt

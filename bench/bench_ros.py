@@ -21,7 +21,7 @@ ROS benchmark of the simulator -> analyzer pipeline (a script, not a test).
 The load average (1 min) is printed before and after: other processes on the
 machine inflate the jitter.
 
-Run: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_ros.py
+Run: ROS_DOMAIN_ID=<n> .venv/bin/python bench/bench_ros.py (loopback-only profile forced)
 """
 
 import argparse
@@ -32,6 +32,7 @@ import sys
 import time
 
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
+from rimless_ros.ros import dds_profile
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 
@@ -320,7 +321,8 @@ def main():
     parser.add_argument('--real-time-only', action='store_true',
                         help='skip the raw pair and the max-speed cases')
     args = parser.parse_args()
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.update(dds_profile.ros_env(os.environ))  # loopback-only, children too
+    os.environ.pop('ROS_STATIC_PEERS', None)
     if args.raw_pub:
         return raw_publisher(args.duration)
     if args.raw_sub:

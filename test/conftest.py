@@ -1,8 +1,9 @@
 """
 Session-wide safety net: keep every ROS process of the tests on this host.
 
-Even a bare ``pytest`` (without ``make test``) gets localhost-only discovery
-(forced, and ROS_STATIC_PEERS dropped), a random ROS domain for the session, a
+Even a bare ``pytest`` (without ``make test``) gets the loopback-only DDS
+profile (forced: rimless_ros.ros.dds_profile.ros_env, docs/network.md; it drops
+ROS_STATIC_PEERS), a random ROS domain for the session, a
 private ROS log dir and an ament index that points at the running
 interpreter's prefix.  ROS_DOMAIN_ID, ROS_LOG_DIR and AMENT_PREFIX_PATH are
 kept when already set.  This runs at import time, i.e. before any test module
@@ -30,20 +31,24 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence
 
 import pytest
 
-# Never let a test node discover (or be discovered by) other hosts.
-if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') not in ('LOCALHOST', 'OFF'):
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_STATIC_PEERS', None)
+from rimless_ros.ros import dds_profile  # pure: no rclpy
+
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
 if not os.environ.get('ROS_LOG_DIR'):
     os.environ['ROS_LOG_DIR'] = tempfile.mkdtemp(prefix='rimless-roslog-')
 if not os.environ.get('AMENT_PREFIX_PATH'):
     os.environ['AMENT_PREFIX_PATH'] = sys.prefix
+# Never let a test node discover (or be reached by) other hosts: loopback-only profile.
+_loopback = dds_profile.ros_env(os.environ)
+for _key in set(os.environ) - set(_loopback):
+    del os.environ[_key]
+os.environ.update(_loopback)
 
 
 def pytest_report_header(config):
     """Show the ROS isolation settings in the pytest header."""
-    keys = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'ROS_LOG_DIR',
+    keys = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID',
+            'ROS_LOG_DIR',
             'AMENT_PREFIX_PATH')
     return ['ros env: ' + ' '.join('%s=%s' % (k, os.environ.get(k)) for k in keys)]
 

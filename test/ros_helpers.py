@@ -3,7 +3,7 @@ Shared helpers of the ROS and CLI tests: processes, waiting with timeouts, clean
 
 Processes are started and stopped with the package's own helpers
 (:mod:`rimless_ros.cli.processes`: :func:`node_command`, :class:`Child`,
-:func:`stop_all`, :func:`child_env`, localhost discovery forced), so the tests
+:func:`stop_all`, :func:`child_env`, loopback-only DDS profile), so the tests
 run the nodes exactly as ``rimless demo`` and the benchmarks do.  Every helper
 here is synchronisation by condition (matching, service availability,
 message counts) with a timeout; none sleeps a fixed time to "let things settle".

@@ -56,7 +56,7 @@ def test_colcon_build(tmp_path):
     share = prefix / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
     assert (share / PACKAGE / 'package.xml').is_file()
-    for subdir, suffix in (('config', '.yaml'), ('launch', '.launch.py')):
+    for subdir, suffix in (('config', '.yaml'), ('config', '.xml'), ('launch', '.launch.py')):
         wanted = sorted(
             f for f in os.listdir(os.path.join(ROOT, subdir)) if f.endswith(suffix)
         ) if os.path.isdir(os.path.join(ROOT, subdir)) else []

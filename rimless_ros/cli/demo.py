@@ -2,7 +2,7 @@
 ``rimless demo``: run the simulator and the analyzer and show theory next to measurement.
 
 Starts ``rimless_simulator`` and ``rimless_analyzer`` as separate processes
-(as a launch file would), with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.  The
+(as a launch file would), with the loopback-only DDS profile (docs/network.md).  The
 simulator starts paused with ``max_steps`` = the first --change STEP (else
 --steps); once the analyzer is subscribed the demo resumes it, follows
 ``/rimless/impact`` and ``/rimless/analysis/summary`` (progress line).  The
@@ -207,10 +207,13 @@ def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
-    # The demo's own node lives on the children's graph: loopback discovery only
-    # (process.ros_env forces the same for them).
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_STATIC_PEERS', None)
+    from rimless_ros.ros import dds_profile
+    # The demo's own node lives on the children's graph: the loopback-only profile
+    # (processes.child_env gives them the same); before rclpy creates a participant.
+    loopback = dds_profile.ros_env(os.environ)
+    for key in set(os.environ) - set(loopback):
+        del os.environ[key]
+    os.environ.update(loopback)
     context = Context()
     # Our own SIGINT handling (KeyboardInterrupt): the children must be stopped.
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)

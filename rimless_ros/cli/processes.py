@@ -1,8 +1,9 @@
 """
 Start and stop the node executables as child processes (demo, benchmarks).
 
-The children get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` forced (the
-project never discovers other hosts) and write their output to temporary
+The children get the loopback-only DDS environment
+(:func:`rimless_ros.ros.dds_profile.ros_env`, docs/network.md: the project never
+discovers other hosts, and no other host reaches the children) and write their output to temporary
 files, so a full pipe can never block them.  :meth:`Child.stop` sends
 SIGINT, waits, then escalates to SIGTERM and SIGKILL: nothing is left behind.
 """
@@ -16,6 +17,8 @@ import sys
 import tempfile
 import time
 from typing import Dict, List, Optional, Sequence
+
+from rimless_ros.ros import dds_profile
 
 STOP_TIMEOUT = 10.0
 """Seconds a child gets to exit after SIGINT (and again after SIGTERM)."""
@@ -35,10 +38,8 @@ def node_command(executable: str, module: str) -> List[str]:
 
 
 def child_env(extra: Optional[Dict[str, str]] = None) -> Dict[str, str]:
-    """Return the environment of a ROS child: localhost discovery, unbuffered output."""
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
+    """Return the environment of a ROS child: loopback-only DDS profile, unbuffered output."""
+    env = dds_profile.ros_env(os.environ)
     env['PYTHONUNBUFFERED'] = '1'
     if extra:
         env.update(extra)

@@ -57,8 +57,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() or out.is_symlink():
         raise BagError(f'{args.out!r} exists already; not overwriting (choose another --out)')
-    # Keep discovery on this host unless the user chose otherwise (team rule).
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # Loopback-only DDS unless the user chose a discovery range (docs/network.md).
+    if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ:
+        from rimless_ros.ros import dds_profile
+        os.environ.update(dds_profile.ros_env(os.environ))
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
