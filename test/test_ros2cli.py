@@ -1,0 +1,467 @@
+"""
+The nodes driven with the real ``ros2`` command-line tools, as a ROS user drives them.
+
+The tools come from :mod:`ros2cli_env` (a distro's ``ros2``, else the shared setup
+script beside the checkout; skipped with the reason otherwise).  Covered: every command
+of the README's ROS 2 section run literally; ``ros2 run`` of both nodes with the installed
+params file; ``ros2 node list/info``; ``ros2 topic list -t``, ``echo --once`` on every
+topic of ``rimless_ros/ros/topics.py`` and ``hz``; ``ros2 param describe/get/set/dump/load``
+including rejected values; ``ros2 service list/call`` of reset and pause; ``ros2 launch``
+with arguments stopped by ``kill -INT``.  What issue 11 asks to change is tested in
+``test_ros2cli_pending.py``.
+
+Every wait is a retry of a command or a wait for output, with a timeout, never a fixed
+sleep (the graph queries can miss nodes during discovery).
+"""
+
+import math
+from pathlib import Path
+import re
+import shlex
+import time
+
+import pytest
+from rimless_ros.ros import analyzer_node
+from rimless_ros.ros import parameters as ros_params
+from rimless_ros.ros import topics
+from rimless_ros.ros import wire
+from ros2cli_env import (assert_stopped_cleanly, echo_once, first_message,
+                         NODE_OF_EXECUTABLE, param_get, parse_echo, REPO, ros2_tools, Ros2Tools,
+                         start_launch, wait_node, wait_status)
+import yaml
+
+pytestmark = pytest.mark.ros
+
+__all__ = ['ros2_tools']  # the session fixture, imported for pytest
+
+CONFIG = REPO / 'config' / 'rimless.yaml'
+README = REPO / 'README.md'
+SIM_CONFIG = yaml.safe_load(CONFIG.read_text())['simulator']['ros__parameters']
+ALPHA = SIM_CONFIG['alpha']
+
+GAINS = ('r_bar', 'q_bar', 'eigenvalue')
+ECHO_TOPICS = {spec.name: spec.msgtype for spec in topics.SIMULATOR_TOPICS
+               if spec is not topics.PARAMETER_EVENTS}
+ECHO_TOPICS.update({topics.ANALYSIS_PREFIX + name: topics.MSG_FLOAT64
+                    for name in topics.ANALYSIS_VALUES})
+ECHO_TOPICS[topics.ANALYSIS_SUMMARY.name] = topics.ANALYSIS_SUMMARY.msgtype
+"""Every topic of the graph (topics.py) except rclpy's /parameter_events -> type."""
+
+ROUND_OFF = 1e-12
+"""Relative tolerance of identities that hold to round-off (eq. 2.10)."""
+GAIN_TOLERANCE = 1e-6
+"""Absolute tolerance of the published R-bar against cos(alpha): the ratio of two rate
+errors above the analyzer's noise floor (1e-9 relative), so round-off <= 1e-7."""
+RATE_TOLERANCE = 0.10
+"""Relative tolerance of `ros2 topic hz` against publish_rate (real_time_factor 1)."""
+
+
+class Graph:
+    """Simulator and analyzer started with ``ros2 run ... --params-file``."""
+
+    def __init__(self, tools: Ros2Tools, params_file: Path) -> None:
+        """Start both nodes, each in its own process group."""
+        self.tools = tools
+        self.procs = {exe: tools.start('ros2', 'run', 'rimless_ros', exe, '--ros-args',
+                                       '--params-file', str(params_file), name=exe)
+                      for exe in NODE_OF_EXECUTABLE}
+
+    def kill(self) -> None:
+        """Kill whatever is left (teardown)."""
+        for proc in self.procs.values():
+            proc.kill()
+
+
+@pytest.fixture(scope='class')
+def graph(ros2_tools):
+    """Both nodes via ``ros2 run`` with ``<share>/config/rimless.yaml``; killed at the end."""
+    share = ros2_tools.package_share()
+    params_file = share / 'config' / 'rimless.yaml'
+    assert params_file.is_file(), f'{params_file} is not installed'
+    g = Graph(ros2_tools, params_file)
+    try:
+        for node in NODE_OF_EXECUTABLE.values():
+            wait_node(ros2_tools, node)
+        yield g
+    finally:
+        g.kill()
+
+
+@pytest.fixture(scope='class')
+def echoes(ros2_tools, graph):
+    """
+    ``ros2 topic echo --once`` on every topic at once, started right after a reset.
+
+    Today the gain topics fall silent once the gait has converged (issue 11; see
+    test_ros2cli_pending.py), so the echoes start in the transient after a reset.
+    """
+    ros2_tools.retry(['ros2', 'topic', 'list'],
+                     until=lambda r: set(ECHO_TOPICS) <= set(r.stdout.split()))
+    reset = ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
+    assert 'success=True' in reset.stdout, reset.describe()
+    procs = {topic: ros2_tools.start('ros2', 'topic', 'echo', '--once', '--timeout', '60',
+                                     topic, name='echo') for topic in ECHO_TOPICS}
+    try:
+        out = {}
+        for topic, proc in procs.items():
+            code = proc.wait(timeout=90)
+            out[topic] = (code, proc.output())
+        return out
+    finally:
+        for proc in procs.values():
+            proc.kill()
+
+
+def _lines(result):
+    assert result.returncode == 0, result.describe()
+    return [line.strip() for line in result.stdout.splitlines()]
+
+
+def _set(tools, node, name, value):
+    """Run ``ros2 param set NODE NAME VALUE`` (retried while the node is not found)."""
+    return tools.retry(['ros2', 'param', 'set', node, name, value],
+                       until=lambda r: 'Node not found' not in r.output)
+
+
+def _section(text, title):
+    """Return the lines of ``ros2 node info`` below ``title:`` up to the next title."""
+    out = []
+    inside = False
+    for line in text.splitlines():
+        if re.match(r'^  \S.*:$', line):
+            inside = line.strip() == f'{title}:'
+        elif inside and line.strip():
+            out.append(line.strip())
+    return out
+
+
+@pytest.mark.usefixtures('graph')
+class TestRos2Run:
+    """One ``ros2 run`` graph shared by the tests of this class (run in file order)."""
+
+    def test_node_list(self, ros2_tools):
+        """``ros2 node list`` shows /simulator and /analyzer."""
+        result = ros2_tools.retry(
+            ['ros2', 'node', 'list'],
+            until=lambda r: {'/simulator', '/analyzer'} <= set(r.stdout.split()))
+        assert {'/simulator', '/analyzer'} <= set(_lines(result))
+
+    def test_node_info(self, ros2_tools):
+        """``ros2 node info``: the simulator's publishers and services, the analyzer's I/O."""
+        sim = ros2_tools.retry(['ros2', 'node', 'info', '/simulator'],
+                               until=lambda r: '/rimless/impact' in r.stdout)
+        publishers = _section(sim.stdout, 'Publishers')
+        for spec in topics.SIMULATOR_TOPICS:
+            assert f'{spec.name}: {spec.msgtype}' in publishers, sim.describe()
+        servers = _section(sim.stdout, 'Service Servers')
+        assert '/simulator/reset: std_srvs/srv/Trigger' in servers, sim.describe()
+        assert '/simulator/pause: std_srvs/srv/SetBool' in servers, sim.describe()
+        ana = ros2_tools.retry(['ros2', 'node', 'info', '/analyzer'],
+                               until=lambda r: topics.ANALYSIS_SUMMARY.name in r.stdout)
+        subscribers = _section(ana.stdout, 'Subscribers')
+        for spec in (topics.JOINT_STATES, topics.IMPACT, topics.STATUS):
+            assert f'{spec.name}: {spec.msgtype}' in subscribers, ana.describe()
+        publishers = _section(ana.stdout, 'Publishers')
+        for name in topics.ANALYSIS_VALUES:
+            assert f'{topics.ANALYSIS_PREFIX}{name}: {topics.MSG_FLOAT64}' in publishers
+
+    def test_topic_list_types(self, ros2_tools):
+        """``ros2 topic list -t`` lists every topic of topics.py with its type."""
+        expected = {f'{name} [{msgtype}]' for name, msgtype in ECHO_TOPICS.items()}
+        expected.add(f'{topics.PARAMETER_EVENTS.name} [{topics.PARAMETER_EVENTS.msgtype}]')
+        result = ros2_tools.retry(['ros2', 'topic', 'list', '-t'],
+                                  until=lambda r: expected <= set(_lines(r)))
+        assert expected <= set(_lines(result))
+
+    @pytest.mark.parametrize('topic', sorted(ECHO_TOPICS))
+    def test_topic_echo_once(self, echoes, topic):
+        """Each topic prints a message of the documented layout (docs/ros.md)."""
+        code, text = echoes[topic]
+        msg = first_message(text) if code == 0 else None
+        assert msg is not None, f'echo --once {topic}: exit {code}\n{text}'
+        if topic == topics.JOINT_STATES.name:
+            assert msg['name'] == list(wire.JOINT_NAMES)
+            assert len(msg['position']) == 2 and len(msg['velocity']) == 2
+        elif topic == topics.CLOCK.name:
+            assert msg['clock']['sec'] >= 0 and 0 <= msg['clock']['nanosec'] < 10 ** 9
+        elif topic == topics.IMPACT.name:
+            assert msg['name'] == list(wire.IMPACT_FIELDS)
+            values = dict(zip(msg['name'], msg['position']))
+            assert values['direction'] in (1.0, -1.0)
+            # eq. 2.10: theta_dot+ = cos(alpha) theta_dot-, alpha of the stance that ended
+            assert values['theta_dot_plus'] == pytest.approx(
+                math.cos(values['alpha']) * values['theta_dot_minus'], rel=ROUND_OFF)
+        elif topic == topics.STATUS.name:
+            assert msg['name'] == 'rimless simulator'
+            assert [kv['key'] for kv in msg['values']] == list(wire.STATUS_KEYS)
+        elif topic == topics.DIAGNOSTICS.name:
+            assert msg['status'] and all(s['name'] and s['values'] for s in msg['status'])
+        elif topic == topics.ANALYSIS_SUMMARY.name:
+            keys = [kv['key'] for kv in msg['values']]
+            assert set(analyzer_node.SUMMARY_KEYS) <= set(keys), keys
+        else:
+            value = msg['data']
+            assert math.isfinite(value), msg
+            name = topic[len(topics.ANALYSIS_PREFIX):]
+            if name == 'r_bar':
+                # Delta theta_dot+ / Delta theta_dot- = cos(alpha) exactly (eq. 2.10)
+                assert value == pytest.approx(math.cos(ALPHA), abs=GAIN_TOLERANCE)
+            elif name in ('q_bar', 'eigenvalue'):
+                assert 0.0 < value < 1.0, f'{name} = {value}: the gait is stable'
+            elif name in ('step_period', 'energy_kinetic'):
+                assert value > 0.0
+
+    def test_topic_hz_joint_states(self, ros2_tools):
+        """``ros2 topic hz /joint_states`` is publish_rate within 10 % (real time)."""
+        rate = float(param_get(ros2_tools, '/simulator', 'publish_rate'))
+        assert float(param_get(ros2_tools, '/simulator', 'real_time_factor')) == 1.0
+        hz = ros2_tools.start('ros2', 'topic', 'hz', '/joint_states', name='hz')
+        try:
+            hz.wait_for_output(r'average rate: ([0-9.]+)\n.*window: ([3-9]\d\d|\d{4,})',
+                               timeout=60)
+            hz.interrupt_group()
+            hz.wait()
+            measured = [float(x) for x in re.findall(r'average rate: ([0-9.]+)', hz.output())]
+        finally:
+            hz.kill()
+        assert measured[-1] == pytest.approx(rate, rel=RATE_TOLERANCE), measured
+
+    def test_param_describe(self, ros2_tools):
+        """``ros2 param describe``: type, description, unit, range as in parameters.py."""
+        names = [spec.name for spec in ros_params.SIMULATOR_PARAMETERS]
+        result = ros2_tools.retry(['ros2', 'param', 'describe', '/simulator', *names],
+                                  until=lambda r: r.returncode == 0)
+        blocks = re.split(r'^Parameter name: ', result.stdout, flags=re.MULTILINE)[1:]
+        described = {block.split('\n', 1)[0].strip(): block for block in blocks}
+        assert set(described) == set(names), result.describe()
+        for spec in ros_params.SIMULATOR_PARAMETERS:
+            block = described[spec.name]
+            assert f'Type: {spec.kind}' in block, block
+            assert spec.description in block, block
+            if spec.unit and spec.unit != '-':
+                assert f'[{spec.unit}]' in block, block
+            assert f'Additional constraints: {spec.constraints}' in block, block
+            if spec.float_range is not None:
+                assert f'Min value: {float(spec.float_range[0])!r}' in block, block
+                assert f'Max value: {float(spec.float_range[1])!r}' in block, block
+
+    def test_param_get_and_dump(self, ros2_tools):
+        """``ros2 param get``/``dump`` give the params file's values; theta_dot0 its default."""
+        result = ros2_tools.retry(['ros2', 'param', 'dump', '/simulator'],
+                                  until=lambda r: r.returncode == 0)
+        dumped = yaml.safe_load(result.stdout)['/simulator']['ros__parameters']
+        for name, value in SIM_CONFIG.items():
+            assert dumped[name] == value, name
+        startup = ros_params.startup_theta_dot0({**SIM_CONFIG})
+        assert dumped['theta_dot0'] == pytest.approx(startup, rel=ROUND_OFF)
+        assert dumped['use_sim_time'] is False
+        assert float(param_get(ros2_tools, '/simulator', 'alpha')) == ALPHA
+        assert param_get(ros2_tools, '/simulator', 'model') == SIM_CONFIG['model']
+        assert int(param_get(ros2_tools, '/simulator', 'burst_limit')) == \
+            SIM_CONFIG['burst_limit']
+
+    def test_param_set_accepted(self, ros2_tools):
+        """Accepted changes: frame_id at once on /joint_states, alpha at the next impact."""
+        try:
+            result = _set(ros2_tools, '/simulator', 'frame_id', 'base_link')
+            assert 'Set parameter successful' in result.stdout, result.describe()
+            assert param_get(ros2_tools, '/simulator', 'frame_id') == 'base_link'
+            deadline = time.monotonic() + 20.0
+            while echo_once(ros2_tools, '/joint_states')['header']['frame_id'] != 'base_link':
+                assert time.monotonic() < deadline, 'frame_id never reached /joint_states'
+            result = _set(ros2_tools, '/simulator', 'alpha', '0.55')
+            assert 'Set parameter successful' in result.stdout, result.describe()
+            assert float(param_get(ros2_tools, '/simulator', 'alpha')) == 0.55
+            wait_status(ros2_tools, lambda s: float(s['alpha']) == 0.55)
+        finally:
+            _set(ros2_tools, '/simulator', 'frame_id', "''")
+            _set(ros2_tools, '/simulator', 'alpha', repr(ALPHA))
+        assert param_get(ros2_tools, '/simulator', 'frame_id') == ''
+        assert float(param_get(ros2_tools, '/simulator', 'alpha')) == ALPHA
+
+    @pytest.mark.parametrize('name, value, words', [
+        ('alpha', '2.0', ['alpha', '2.0', 'pi/2']),
+        ('alpha', '.nan', ['alpha', 'nan']),
+        ('alpha', 'abc', ['alpha', 'string', 'double']),
+        ('alpha', '0.0', ['alpha', '0.0', 'pi/2']),
+        ('phi', '1.4', ['phi', '1.4', 'pi/2 - alpha/2']),
+        ('mass', '-1.0', ['mass', '-1.0', '> 0']),
+        ('burst_limit', '0', ['burst_limit', '0', '1']),
+        ('model', 'walking', ['model', 'walking', 'nonlinear', 'linear']),
+        ('publish_rate', '0.0', ['publish_rate', '0.0']),
+    ])
+    def test_param_set_rejected(self, ros2_tools, name, value, words):
+        """A rejected value: "Setting parameter failed" + a reason; the value unchanged."""
+        before = param_get(ros2_tools, '/simulator', name)
+        result = _set(ros2_tools, '/simulator', name, value)
+        # ros2 param set exits 0 even when the node rejects the value: read the output.
+        assert 'Setting parameter failed: ' in result.stderr, result.describe()
+        reason = result.stderr.split('Setting parameter failed: ', 1)[1]
+        for word in words:
+            assert word in reason, f'{word!r} not in the reason: {reason}'
+        assert param_get(ros2_tools, '/simulator', name) == before
+
+    def test_param_load(self, ros2_tools, tmp_path):
+        """``ros2 param load``: good values applied, a bad one rejected and left unchanged."""
+        path = tmp_path / 'params.yaml'
+        path.write_text(yaml.safe_dump({'/simulator': {'ros__parameters': {
+            'frame_id': 'loaded_frame', 'mass': -1.0}}}))
+        try:
+            result = ros2_tools.retry(['ros2', 'param', 'load', '/simulator', str(path)],
+                                      until=lambda r: 'Node not found' not in r.output)
+            assert 'Set parameter frame_id successful' in result.stdout, result.describe()
+            assert 'Set parameter mass failed' in result.stderr, result.describe()
+            assert param_get(ros2_tools, '/simulator', 'frame_id') == 'loaded_frame'
+            assert float(param_get(ros2_tools, '/simulator', 'mass')) == SIM_CONFIG['mass']
+        finally:
+            _set(ros2_tools, '/simulator', 'frame_id', "''")
+        assert param_get(ros2_tools, '/simulator', 'frame_id') == ''
+
+    def test_service_list(self, ros2_tools):
+        """``ros2 service list -t``: the simulator's and analyzer's own services."""
+        expected = {'/simulator/reset [std_srvs/srv/Trigger]',
+                    '/simulator/pause [std_srvs/srv/SetBool]',
+                    '/analyzer/reset [std_srvs/srv/Trigger]',
+                    '/analyzer/summary [std_srvs/srv/Trigger]'}
+        result = ros2_tools.retry(['ros2', 'service', 'list', '-t'],
+                                  until=lambda r: expected <= set(_lines(r)))
+        assert expected <= set(_lines(result))
+
+    def test_service_reset(self, ros2_tools):
+        """``ros2 service call /simulator/reset``: new run_id on the status, clock from 0."""
+        start = time.monotonic()
+        result = ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
+        match = re.search(r"success=True, message='reset: run_id (\d+)'", result.stdout)
+        assert match, result.describe()
+        run_id = match.group(1)
+        wait_status(ros2_tools, lambda s: s['run_id'] == run_id)
+        clock = echo_once(ros2_tools, '/clock')['clock']
+        # real_time_factor 1: sim time since the reset <= wall time since the call
+        assert clock['sec'] + 1e-9 * clock['nanosec'] <= time.monotonic() - start + 0.1
+
+    def test_service_pause(self, ros2_tools):
+        """``ros2 service call /simulator/pause``: status paused, /clock frozen; resume."""
+        def pause(data):
+            return ros2_tools.ros2('service', 'call', '/simulator/pause',
+                                   'std_srvs/srv/SetBool', f'{{data: {data}}}')
+
+        def clock():
+            c = echo_once(ros2_tools, '/clock')['clock']
+            return (c['sec'], c['nanosec'])
+        try:
+            result = pause('true')
+            assert "success=True, message='paused'" in result.stdout, result.describe()
+            wait_status(ros2_tools, lambda s: s['paused'] == 'True' and s['reason'] == 'paused')
+            assert clock() == clock()
+        finally:
+            result = pause('false')
+        assert "success=True, message='running'" in result.stdout, result.describe()
+        wait_status(ros2_tools, lambda s: s['paused'] == 'False')
+        first = clock()
+        deadline = time.monotonic() + 20.0
+        while clock() == first:
+            assert time.monotonic() < deadline, '/clock does not advance after resume'
+
+    def test_ctrl_c_stops_ros2_run(self, graph):
+        """Ctrl-C in the terminals of both ``ros2 run``: exit 0, no traceback, none left."""
+        nodes = {exe: proc.descendants() for exe, proc in graph.procs.items()}
+        for proc in graph.procs.values():
+            proc.interrupt_group()
+        for exe, proc in graph.procs.items():
+            assert nodes[exe], f'ros2 run {exe} has no child process'
+            assert_stopped_cleanly(proc, nodes[exe], f'ros2 run {exe}')
+
+
+# ---------------------------------------------------------------------------
+# README and launch
+# ---------------------------------------------------------------------------
+
+def readme_ros2_commands():
+    """Return the command lines of the README's ROS 2 section (```bash blocks)."""
+    text = README.read_text()
+    section = text.split('\n## ROS 2\n', 1)[1].split('\n## ', 1)[0]
+    commands = []
+    for block in re.findall(r'```bash\n(.*?)```', section, re.DOTALL):
+        for line in block.splitlines():
+            line = re.sub(r'\s+#\s.*$', '', line).strip()
+            if line and not line.startswith('#'):
+                commands.append(line)
+    return commands
+
+
+def _readme_ok(words):
+    """Return the success test of a short README command."""
+    if words[:3] == ['ros2', 'param', 'set']:
+        return lambda r: 'Set parameter successful' in r.stdout
+    if words[:3] == ['ros2', 'service', 'call']:
+        return lambda r: r.returncode == 0 and 'success=True' in r.stdout
+    return lambda r: r.returncode == 0
+
+
+def test_readme_ros2_section(ros2_tools):
+    """
+    Every command of the README's ROS 2 section, run literally from the checkout's root.
+
+    Only what cannot run as written is changed: ``ros2 run`` and ``ros2 launch`` run in
+    the background until the later commands are done (stopped by Ctrl-C resp.
+    ``kill -INT``), ``ros2 topic echo`` gets ``--once``.  The ``export`` lines apply to
+    every later command, as in one shell.
+    """
+    commands = readme_ros2_commands()
+    assert any(c.startswith('ros2 run ') for c in commands), commands
+    exports = [c for c in commands if c.startswith('export ')]
+    prefix = '; '.join(exports) or 'true'
+    running = []
+    try:
+        for command in commands:
+            if command.startswith('export '):
+                continue
+            words = shlex.split(command)
+            script = f'{prefix}; exec {command}'
+            if words[:2] == ['ros2', 'run']:
+                proc = ros2_tools.start('bash', '-c', script, name='readme-run')
+                running.append((command, proc))
+                wait_node(ros2_tools, NODE_OF_EXECUTABLE[words[3]])
+            elif words[:3] == ['ros2', 'topic', 'echo'] and '--once' not in words:
+                result = ros2_tools.run(f'{script} --once', shell=True)
+                msg = parse_echo(result)
+                if words[3] == topics.IMPACT.name:
+                    assert msg['name'] == list(wire.IMPACT_FIELDS), result.describe()
+            elif words[:2] == ['ros2', 'launch']:
+                for earlier, proc in running:  # Ctrl-C the earlier terminals first
+                    nodes = proc.descendants()
+                    proc.interrupt_group()
+                    assert_stopped_cleanly(proc, nodes, earlier)
+                running.clear()
+                launch, pids = start_launch(ros2_tools, *words[4:], shell_prefix=prefix)
+                running.append((command, launch))
+                for arg in words[4:]:
+                    name, value = arg.split(':=', 1)
+                    if name in ('alpha', 'phi'):
+                        assert float(param_get(ros2_tools, '/simulator', name)) == \
+                            float(value), command
+                launch.interrupt()
+                assert_stopped_cleanly(launch, list(pids.values()), command)
+                running.clear()
+            else:
+                result = ros2_tools.retry([script], until=_readme_ok(words), shell=True)
+                if words[:3] == ['ros2', 'param', 'set'] and words[4] in ('alpha', 'phi'):
+                    # "takes effect at the next impact": the status shows it then
+                    node, name, value = words[3:6]
+                    assert float(param_get(ros2_tools, node, name)) == float(value)
+                    wait_status(ros2_tools, lambda s: float(s[name]) == float(value))
+    finally:
+        for _, proc in running:
+            proc.kill()
+
+
+def test_launch_stopped_by_kill_int(ros2_tools):
+    """``ros2 launch ... alpha:= phi:=`` then ``kill -INT <launch pid>``: clean exit."""
+    launch, pids = start_launch(ros2_tools, 'alpha:=0.4', 'phi:=0.12')
+    try:
+        assert float(param_get(ros2_tools, '/simulator', 'phi')) == 0.12
+        wait_status(ros2_tools, lambda s: float(s['alpha']) == 0.4 and float(s['phi']) == 0.12)
+        launch.interrupt()
+        assert_stopped_cleanly(launch, list(pids.values()), 'kill -INT <launch pid>')
+    finally:
+        launch.kill()
