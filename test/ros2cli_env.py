@@ -8,8 +8,9 @@ Where the tools come from (:func:`find_tools`, first match wins):
    package, it is built with the distro's colcon into a temporary install space;
 2. ``$RIMLESS_ROS2CLI_ENV``: the ``env.sh`` of an earlier run of the shared setup script
    (saves its ~20-70 s when running the tests repeatedly);
-3. ``../shared/tools/ros2cli/setup.sh`` beside the checkout, run once per session with
-   ``WORK`` in a temporary directory.  It pip-installs ros2cli, launch and launch_ros
+3. ``../shared/tools/ros2cli/setup.sh`` beside the checkout (or ``$RIMLESS_ROS2CLI_SETUP``,
+   e.g. from a git worktree elsewhere), run once per session with ``WORK`` in a temporary
+   directory.  It pip-installs ros2cli, launch and launch_ros
    into the checkout's Kilted ``.venv`` and builds the package with colcon, so it is run
    only when the tests run on that venv; under ``.venv-jazzy`` the tools would run the
    nodes on Kilted again, so those tests are skipped there with that reason;
@@ -45,7 +46,9 @@ import psutil
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_SETUP = REPO.parent / 'shared' / 'tools' / 'ros2cli' / 'setup.sh'
+SETUP_OVERRIDE = 'RIMLESS_ROS2CLI_SETUP'
+SHARED_SETUP = Path(os.environ.get(SETUP_OVERRIDE)
+                    or REPO.parent / 'shared' / 'tools' / 'ros2cli' / 'setup.sh')
 ENV_OVERRIDE = 'RIMLESS_ROS2CLI_ENV'
 SETUP_TIMEOUT = 900.0
 """Seconds the shared setup script may take (pip and colcon on a loaded CI machine)."""

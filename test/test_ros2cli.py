@@ -30,7 +30,7 @@ from ros2cli_env import (assert_stopped_cleanly, echo_once, first_message,
                          start_launch, wait_node, wait_status)
 import yaml
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 __all__ = ['ros2_tools']  # the session fixture, imported for pytest
 
@@ -292,7 +292,7 @@ class TestRos2Run:
     ])
     def test_param_set_rejected(self, ros2_tools, name, value, words):
         """A rejected value: "Setting parameter failed" + a reason; the value unchanged."""
-        before = param_get(ros2_tools, '/simulator', name)
+        before = str(SIM_CONFIG[name])  # as `ros2 param get` prints it (earlier tests restore)
         result = _set(ros2_tools, '/simulator', name, value)
         # ros2 param set exits 0 even when the node rejects the value: read the output.
         assert 'Setting parameter failed: ' in result.stderr, result.describe()

@@ -29,7 +29,7 @@ from ros2cli_env import (assert_stopped_cleanly, DISCOVERY_TIMEOUT, first_messag
                          start_launch, status, wait_node, wait_status)
 import yaml
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 __all__ = ['ros2_tools']  # the session fixture, imported for pytest
 
@@ -169,23 +169,32 @@ class TestIssue11:
     """One ``ros2 run`` graph for the late-joiner, /rosout and parameter tests."""
 
     def test_impact_echo_after_reset_is_latest(self, ros2_tools):
-        """After a reset, ``echo --once /rimless/impact`` prints this run's latest impact."""
+        """
+        After a reset, ``echo --once /rimless/impact`` prints this run's latest impact.
+
+        The simulator is paused a few impacts into the new run, so "latest" is exact:
+        the impact of the status's step.  (Today the echo gets the transient_local
+        history, oldest first: a record of the previous run or several steps old.)
+        """
         reset = ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
         match = re.search(r'run_id (\d+)', reset.stdout)
         assert match, reset.describe()
         run_id = int(match.group(1))
-        before = wait_status(ros2_tools, lambda s: s['run_id'] == str(run_id)
-                             and int(s['step']) >= 3)
-        msg = echo_within(ros2_tools, topics.IMPACT.name)
-        after = status(ros2_tools)
+        wait_status(ros2_tools, lambda s: s['run_id'] == str(run_id) and int(s['step']) >= 6)
+        try:
+            pause = ros2_tools.ros2('service', 'call', '/simulator/pause',
+                                    'std_srvs/srv/SetBool', '{data: true}')
+            assert "message='paused'" in pause.stdout, pause.describe()
+            latest = wait_status(ros2_tools, lambda s: s['paused'] == 'True')
+            msg = echo_within(ros2_tools, topics.IMPACT.name)
+        finally:
+            ros2_tools.ros2('service', 'call', '/simulator/pause', 'std_srvs/srv/SetBool',
+                            '{data: false}')
         assert msg is not None, f'no impact within {LATE_JOINER_SECONDS:g} s'
         values = dict(zip(msg['name'], msg['position']))
-        assert values['run_id'] == run_id, (
-            f'impact of run {values["run_id"]:.0f} (step {values["step"]:.0f}), '
-            f'the current run is {run_id}')
-        assert int(before['step']) <= values['step'] <= int(after['step']), (
-            f'impact step {values["step"]:.0f}; the status said step {before["step"]} '
-            f'before and {after["step"]} after the echo')
+        assert (values['run_id'], values['step']) == (run_id, int(latest['step'])), (
+            f'impact of run {values["run_id"]:.0f} step {values["step"]:.0f}; the latest is '
+            f'run {run_id} step {latest["step"]} (paused)')
 
     @pytest.mark.parametrize('gain', GAINS)
     def test_gain_echo_in_converged_gait(self, ros2_tools, gain):
