@@ -62,7 +62,7 @@ define run_tests
 	export ROS_LOG_DIR=$$(mktemp -d -t rimless-roslog.XXXXXX); \
 	export AMENT_PREFIX_PATH=$(CURDIR)/$(1); \
 	echo "ROS_DOMAIN_ID=$$ROS_DOMAIN_ID ROS_LOG_DIR=$$ROS_LOG_DIR"; \
-	$(CURDIR)/$(1)/bin/python -m pytest $(TESTS) $(PYTEST_ARGS)
+	$(CURDIR)/$(1)/bin/python -m pytest -rs $(TESTS) $(PYTEST_ARGS)
 endef
 
 .PHONY: help sysdeps venv venv-jazzy demo test test-jazzy lint params bench clean freeze \
@@ -137,11 +137,11 @@ bench: venv
 # Regenerate the pins from the working venvs (after changing requirements/).
 freeze: venv
 	{ echo "# pip constraints for ROS 2 Kilted (PyPI wheels), from pip freeze of a tested .venv"; \
-	  $(VENV)/bin/python -m pip freeze --all --exclude-editable | grep -v '^rimless[-_]ros'; } > constraints/kilted.txt
+	  $(VENV)/bin/python -m pip freeze --all --exclude-editable | grep -v '^rimless[-_]ros' | grep -v ' @ file://'; } > constraints/kilted.txt
 
 freeze-jazzy: venv-jazzy
 	{ echo "# pip constraints for ROS 2 Jazzy (PyPI wheels), from pip freeze of a tested .venv-jazzy"; \
-	  $(VENV_JAZZY)/bin/python -m pip freeze --all --exclude-editable | grep -v '^rimless[-_]ros'; } > constraints/jazzy.txt
+	  $(VENV_JAZZY)/bin/python -m pip freeze --all --exclude-editable | grep -v '^rimless[-_]ros' | grep -v ' @ file://'; } > constraints/jazzy.txt
 
 clean:
 	rm -rf $(VENV) $(VENV_JAZZY) build install log .pytest_cache .hypothesis *.egg-info
