@@ -32,18 +32,26 @@ A change of alpha or phi (:meth:`HybridSimulator.request_params`) takes
 effect at the next impact: the impact itself uses the (alpha, phi) of the
 stance that ends, and the new stance starts at the post-impact angle of the
 new parameters, so each stance has exactly one (alpha, phi).
+
+Rough terrain (:mod:`rimless_ros.core.terrain`) uses the same rule: with a
+``terrain``, stance i gets the slope ``terrain.slope(i)`` when it begins
+(stance 0 at reset, stance i after impact i), in both the step-by-step and
+the closed-form batch path.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 import math
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, TYPE_CHECKING
 
 import numpy as np
 
 from rimless_ros.core import flows as flow
 from rimless_ros.core.params import check_model, ParameterError, WheelParams
+
+if TYPE_CHECKING:
+    from rimless_ros.core.terrain import Terrain
 
 WALKING = 'walking'
 AT_REST = 'at_rest'
@@ -359,15 +367,25 @@ class HybridSimulator:
     theta_dot0:
         Initial rate [rad/s] >= 0 at theta = phi - alpha/2 (start of a stance).
         ``None`` selects :func:`default_theta_dot0`.
+    terrain:
+        Optional slope per stance (:class:`rimless_ros.core.terrain.Terrain`):
+        stance i runs on ``terrain.slope(i)`` (it replaces ``params.phi``; the
+        other parameters stay, or follow :meth:`request_params`).
 
     """
 
     def __init__(self, params: WheelParams, model: str = flow.NONLINEAR,
-                 theta_dot0: Optional[float] = None) -> None:
+                 theta_dot0: Optional[float] = None,
+                 terrain: Optional['Terrain'] = None) -> None:
         """Start at the beginning of a stance phase (see class docstring)."""
         self.model = check_model(model)
         self._pending: Optional[WheelParams] = None
+        self.terrain = terrain
         self.reset(params, theta_dot0)
+
+    def set_terrain(self, terrain: Optional['Terrain']) -> None:
+        """Use ``terrain`` from the next stance on (stance index = impacts so far); None = off."""
+        self.terrain = terrain
 
     def reset(self, params: Optional[WheelParams] = None,
               theta_dot0: Optional[float] = None, model: Optional[str] = None) -> None:
@@ -376,8 +394,12 @@ class HybridSimulator:
             self.model = check_model(model)
         params = params if params is not None else self.stance.params
         if theta_dot0 is None:
-            theta_dot0 = default_theta_dot0(params, self.model)
+            theta_dot0 = default_theta_dot0(
+                params if self.terrain is None else params.replace(phi=self.terrain.slope(0)),
+                self.model)
         theta_dot0 = check_theta_dot0(theta_dot0)
+        if self.terrain is not None:
+            params = params.replace(phi=self.terrain.slope(0))
         self._pending = None
         self.step_index = 0
         self.status = WALKING
@@ -457,6 +479,9 @@ class HybridSimulator:
         theta_dot_plus = ratio * st.theta_dot_end
         new_params = self._pending or p
         self._pending = None
+        if self.terrain is not None:
+            # The slope of the stance that begins (stance index = impacts so far).
+            new_params = new_params.replace(phi=self.terrain.slope(self.step_index + 1))
         theta_plus = new_params.theta_plus if st.end == FORWARD else new_params.theta_minus
         self.step_index += 1
         impact = Impact(step=self.step_index, time=st.t_end, theta_minus=st.theta_end,
@@ -507,8 +532,13 @@ class HybridSimulator:
         Returns the impact columns (``step, time, theta_minus,
         theta_dot_minus, theta_plus, theta_dot_plus, period``) or ``None``
         when no regular step can be batched (pending parameters, a terminal
-        status, a stance that is not a regular forward one).
+        status, a stance that is not a regular forward one).  With a terrain
+        the batch is :func:`rimless_ros.core.terrain.advance_terrain_batch`
+        (its columns add ``phi`` and ``phi_next``).
         """
+        if self.terrain is not None:
+            from rimless_ros.core.terrain import advance_terrain_batch
+            return advance_terrain_batch(self, max_impacts)
         st = self.stance
         p = st.params
         if (self.done or self._pending is not None or max_impacts < 2
@@ -644,7 +674,9 @@ class SimulationResult:
                        theta_dot_plus=float(c['theta_dot_plus'][k]),
                        period=float(c['period'][k]),
                        direction=FORWARD if self.forward[k] else BACKWARD,
-                       alpha=p.alpha, phi=p.phi, alpha_next=p.alpha, phi_next=p.phi)
+                       alpha=p.alpha, phi=float(c['phi'][k]) if 'phi' in c else p.phi,
+                       alpha_next=p.alpha,
+                       phi_next=float(c['phi_next'][k]) if 'phi_next' in c else p.phi)
                 for k in range(len(self))]
         return self._impacts
 
@@ -659,7 +691,9 @@ class SimulationResult:
                 fx, fz = next_foot(prev.foot_x, prev.foot_z, impact.theta_minus,
                                    impact.theta_plus, self.params.leg_length)
                 out.append(Stance(
-                    params=self.params, model=self.model, t0=impact.time,
+                    params=(self.params if impact.phi_next == self.params.phi
+                            else self.params.replace(phi=impact.phi_next)),
+                    model=self.model, t0=impact.time,
                     theta0=impact.theta_plus, theta_dot0=impact.theta_dot_plus,
                     end=nxt.direction, duration=nxt.period, theta_end=nxt.theta_minus,
                     theta_dot_end=nxt.theta_dot_minus,
@@ -698,7 +732,8 @@ class SimulationResult:
 
 
 def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
-             theta_dot0: Optional[float] = None) -> SimulationResult:
+             theta_dot0: Optional[float] = None,
+             terrain: Optional['Terrain'] = None) -> SimulationResult:
     """
     Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
 
@@ -706,11 +741,15 @@ def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
     regular forward steps are computed in closed-form batches
     (:meth:`HybridSimulator.advance_batch`), every other impact one by one
     (:meth:`HybridSimulator.step`).  Stances are rebuilt from the impacts on
-    demand (:attr:`SimulationResult.stances`).
+    demand (:attr:`SimulationResult.stances`).  With a ``terrain`` (a slope
+    per stance, see :class:`HybridSimulator`) the columns add ``phi`` (slope of
+    the stance each impact ends) and ``phi_next``; ``params`` keeps the given
+    parameters (its phi is replaced stance by stance).
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ParameterError(f'steps must be an integer in [0, inf), got {steps!r}')
-    sim = HybridSimulator(params, model, theta_dot0)
+    sim = HybridSimulator(params, model, theta_dot0, terrain=terrain)
+    names = IMPACT_COLUMNS + (('phi', 'phi_next') if terrain is not None else ())
     first = sim.stance
     chunks: List[Dict[str, np.ndarray]] = []
     forward: List[np.ndarray] = []
@@ -721,14 +760,14 @@ def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
             impact = sim.step()
             if impact is None:
                 break
-            batch = {name: np.array([float(getattr(impact, name))]) for name in IMPACT_COLUMNS}
+            batch = {name: np.array([float(getattr(impact, name))]) for name in names}
             forward.append(np.array([impact.direction == FORWARD]))
         else:
             forward.append(np.ones(batch['step'].size, dtype=bool))
         chunks.append(batch)
         done += batch['step'].size
     columns = {name: (np.concatenate([c[name] for c in chunks]) if chunks else np.empty(0))
-               for name in IMPACT_COLUMNS}
+               for name in names}
     return SimulationResult(
         params=params, model=sim.model, theta_dot0=first.theta_dot0, status=sim.status,
         reason=sim.reason if sim.done else f'{done} impacts simulated',
