@@ -1,0 +1,290 @@
+"""
+Rough terrain and metastable walking (rimless_ros.core.terrain / metastability).
+
+Every expectation comes from the physics: the batch and step paths of the
+exact hybrid simulation, the closed-form thresholds of the stance
+conditions, the identities of the absorbing chain, and the Monte Carlo
+interval.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from rimless_ros.core import hybrid, metastability as ms, terrain as ter
+from rimless_ros.core.params import ParameterError, WheelParams
+
+MODELS = ('nonlinear', 'linear')
+
+# (model, alpha, phi_bar, sigma): MFPT ~ 12 (lift-off), ~ 320 (rest and
+# roll-back), ~ 330 (linear model, rest and roll-back).
+MC_POINTS = [('nonlinear', 0.6, 0.19, 0.08), ('nonlinear', 0.6, 0.07, 0.04),
+             ('linear', 0.6, 0.07, 0.04)]
+
+
+def outcome_code(sim: hybrid.HybridSimulator) -> int:
+    """Classify the stance in progress of a simulator the way the chain does."""
+    if sim.status == hybrid.AT_REST:
+        return ter.REST
+    if sim.status == hybrid.FLIGHT:
+        return ter.LIFT_OFF
+    return ter.FORWARD_STEP if sim.stance.end == hybrid.FORWARD else ter.ROLL_BACK
+
+
+def enter(model: str, alpha: float, q: float, phi: float, leg_length: float = 0.8):
+    """
+    Put a simulator at the start of a stance on slope ``phi`` after a forward impact with K^-.
+
+    The previous stance runs on phi0 = 0 (symmetric, for q >= 0.05) or on
+    phi0 = -alpha/2 + 1e-3 (theta^- nearly upright: reaches tiny q), starting
+    with the rate that makes its pre-impact energy K^-/(m g l) = q (eq. 3.05);
+    then one step() performs the impact.  Returns (simulator, the impact's
+    K^-/(m g l)).
+    """
+    phi0 = 0.0 if q >= 0.05 else -alpha / 2.0 + 1e-3
+    params = WheelParams(alpha=alpha, phi=phi0, leg_length=leg_length)
+    w2 = params.omega ** 2
+    rise = float(ms.delta_e_per_mgl(model, alpha, phi0))
+    v0 = math.sqrt(2.0 * w2 * (q - rise))
+    sim = hybrid.HybridSimulator(params, model, v0,
+                                 terrain=ter.SequenceTerrain([phi0, phi, 0.0], alpha))
+    assert sim.stance.end == hybrid.FORWARD
+    impact = sim.step()
+    return sim, impact.theta_dot_minus ** 2 / (2.0 * w2)
+
+
+# ---------------------------------------------------------------------------
+# terrain in the hybrid simulation
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('model', MODELS)
+@pytest.mark.parametrize('sigma', [0.01, 0.06])
+def test_terrain_batch_equals_step_loop(model, sigma):
+    """simulate() (closed-form terrain batches) = a step() loop, rtol 1e-12, also at the fall."""
+    alpha, phi_bar, steps = 0.6, 0.07, 3000
+    params = WheelParams(alpha=alpha, phi=phi_bar)
+    v0 = float(np.sqrt(2.0 * ms.Chain(alpha, phi_bar, sigma, model, 2).q_eq)
+               * math.cos(alpha) * params.omega)
+    batch = hybrid.simulate(params, model, steps, v0,
+                            terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed=11))
+    sim = hybrid.HybridSimulator(params, model, v0,
+                                 terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed=11))
+    loop = []
+    while len(loop) < steps:
+        impact = sim.step()
+        if impact is None:
+            break
+        loop.append(impact)
+    assert len(batch) == len(loop) > 0
+    for name in hybrid.IMPACT_COLUMNS + ('phi', 'phi_next'):
+        ref = np.array([getattr(i, name) for i in loop], dtype=float)
+        np.testing.assert_allclose(batch.column(name), ref, rtol=1e-12, atol=0.0)
+    assert batch.column('direction').tolist() == [
+        1.0 if i.direction == hybrid.FORWARD else -1.0 for i in loop]
+    assert batch.status == sim.status
+    assert batch.last_stance.params.phi == sim.stance.params.phi
+    assert batch.last_stance.theta_dot0 == pytest.approx(sim.stance.theta_dot0, rel=1e-12)
+    assert batch.last_stance.foot_x == pytest.approx(sim.stance.foot_x, rel=1e-12)
+    assert batch.last_stance.wheel_offset == pytest.approx(sim.stance.wheel_offset, rel=1e-12)
+    # Each impact joins the slope of the stance it ends to the next one.
+    np.testing.assert_array_equal(batch.column('phi')[1:], batch.column('phi_next')[:-1])
+    np.testing.assert_allclose(batch.column('theta_plus'), batch.column('phi_next') - alpha / 2,
+                               rtol=0, atol=1e-15)
+    if sigma == 0.06:
+        # The rough slope ends the walk within the run (roll-back, rest or lift-off).
+        assert sim.status != hybrid.WALKING or not batch.forward.all()
+    else:
+        assert sim.status == hybrid.WALKING and batch.forward.all()
+
+
+def test_normal_terrain_reproducible_and_truncated():
+    """Slope i depends only on (seed, i); all slopes lie in |phi| < pi/2 - alpha/2."""
+    alpha = 1.2
+    a = ter.NormalTerrain(0.3, 0.5, alpha, seed=5)
+    b = ter.NormalTerrain(0.3, 0.5, alpha, seed=5)
+    first = a.slopes(0, 5000)
+    pieces = np.concatenate([b.slopes(0, 7), b.slopes(7, 3000), b.slopes(3007, 1993)])
+    np.testing.assert_array_equal(first, pieces)
+    assert a.slope(4321) == first[4321]
+    limit = math.pi / 2.0 - alpha / 2.0
+    assert np.all(np.abs(first) < limit)
+    # Truncated-normal mean, closed form: phi_bar + sigma (pdf(a) - pdf(b)) / Z.
+    law = a.law
+    pdf = (math.exp(-law.a ** 2 / 2) - math.exp(-law.b ** 2 / 2)) / math.sqrt(2 * math.pi)
+    mean = 0.3 + 0.5 * pdf / law.z
+    big = ter.NormalTerrain(0.3, 0.5, alpha, seed=6).slopes(0, 400_000)
+    assert abs(big.mean() - mean) < 5.0 * big.std() / math.sqrt(big.size)
+    assert float(law.mass(-limit, limit)) == pytest.approx(1.0, rel=1e-15)
+
+
+def test_sequence_terrain(tmp_path):
+    """A slope file drives the simulator; bad slopes and files are one-line ParameterErrors."""
+    path = tmp_path / 'slopes.txt'
+    path.write_text('# slopes [rad]\n0.1\n0.12\n0.08\n')
+    seq = ter.SequenceTerrain.from_file(str(path), 0.4)
+    np.testing.assert_array_equal(seq.slopes(0, 10), [0.1, 0.12, 0.08])
+    result = hybrid.simulate(WheelParams(alpha=0.4, phi=0.0), 'nonlinear', 2, 1.0, terrain=seq)
+    assert result.column('phi').tolist() == [0.1, 0.12]
+    assert [s.params.phi for s in result.stances] == [0.1, 0.12, 0.08]
+    with pytest.raises(ParameterError, match='terrain slope 1'):
+        ter.SequenceTerrain([0.1, 1.5], 0.4)
+    with pytest.raises(ParameterError, match='does not exist'):
+        ter.SequenceTerrain.from_file(str(tmp_path / 'none.txt'), 0.4)
+    with pytest.raises(ParameterError, match='sigma'):
+        ter.NormalTerrain(0.1, -1.0, 0.4)
+    with pytest.raises(ParameterError, match='no slope for stance 3'):
+        seq.slope(3)
+
+
+# ---------------------------------------------------------------------------
+# the chain's one-step map and the fall modes
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('model', MODELS)
+def test_one_step_map_equals_hybrid(model):
+    """The chain's map (outcome, q_next) = the exact hybrid simulator, rtol 1e-12."""
+    rng = np.random.default_rng(3)
+    alpha = 0.5
+    seen = set()
+    for q, phi in zip(rng.uniform(0.002, 0.48, 300), rng.uniform(-0.4, 0.45, 300)):
+        sim, q_sim = enter(model, alpha, float(q), float(phi))
+        assert q_sim == pytest.approx(q, rel=1e-12)
+        code, q_next = ms.one_step(model, alpha, np.array([q_sim]), np.array([phi]))
+        expected = outcome_code(sim)
+        assert int(code[0]) == expected, (q, phi)
+        seen.add(expected)
+        if expected == ter.FORWARD_STEP:
+            v_minus = sim.stance.theta_dot_end
+            assert q_next[0] == pytest.approx(v_minus ** 2 / (2 * sim.params.omega ** 2),
+                                              rel=1e-12)
+            # The exact return map K^-' = cos^2(alpha) K^- + Delta E(phi) (eq. 2.01).
+            assert q_next[0] == pytest.approx(
+                math.cos(alpha) ** 2 * q_sim + ms.delta_e_per_mgl(model, alpha, phi),
+                rel=1e-12)
+    assert seen == {ter.FORWARD_STEP, ter.ROLL_BACK, ter.REST, ter.LIFT_OFF}
+
+
+def _thresholds(model, alpha, phi):
+    """Closed-form w = (theta_dot^+/omega)^2 thresholds of a stance on slope phi."""
+    lo, hi = phi - alpha / 2, phi + alpha / 2
+    if model == 'nonlinear':
+        barrier = [4 * math.sin(t / 2) ** 2 for t in (lo, hi)]
+        end = math.cos(hi) - 4 * math.sin(alpha / 2) * math.sin(phi)
+    else:
+        barrier = [lo * lo, hi * hi]
+        end = math.cos(hi) - 2 * alpha * phi
+    return barrier, math.cos(lo), end
+
+
+@pytest.mark.parametrize('model', MODELS)
+def test_fall_modes_at_closed_form_thresholds(model):
+    """Rest / roll-back / forward / lift-off switch exactly at the closed-form thresholds."""
+    alpha = 0.5
+    tiny = 1e-9
+    # Uphill-ish stance: theta^+ = -0.3, theta^- = 0.2; the uphill barrier is the higher.
+    phi = -0.05
+    (b_plus, b_minus), _, _ = _thresholds(model, alpha, phi)
+    cases = [(b_minus * (1 - tiny), ter.REST),      # below both barriers: trapped
+             (b_minus * (1 + tiny), ter.ROLL_BACK),  # passes back over the uphill foot only
+             (b_plus * (1 - tiny), ter.ROLL_BACK),
+             (b_plus * (1 + tiny), ter.FORWARD_STEP)]
+    # Downhill stance: the leg force is smallest at theta^- (lift-off at the end).
+    phi_down = 0.2
+    _, _, end_down = _thresholds(model, alpha, phi_down)
+    cases_down = [(end_down * (1 - tiny), ter.FORWARD_STEP),
+                  (end_down * (1 + tiny), ter.LIFT_OFF)]
+    # Uphill stance with theta^+ far from upright: lift-off already at the start.
+    phi_up = -0.5
+    _, start_up, _ = _thresholds(model, alpha, phi_up)
+    cases_up = [(start_up * (1 + tiny), ter.LIFT_OFF)]
+    for slope, group in ((phi, cases), (phi_down, cases_down), (phi_up, cases_up)):
+        for w, expected in group:
+            code, _ = ter.stance_outcome(model, alpha, 1.0, 1.0, 1.0, np.array([math.sqrt(w)]),
+                                         np.array([slope]))
+            assert int(code[0]) == expected, (slope, w)
+            q = w / (2 * math.cos(alpha) ** 2)
+            sim, q_sim = enter(model, alpha, q, slope)
+            assert outcome_code(sim) == expected, (slope, w)
+
+
+# ---------------------------------------------------------------------------
+# chain: identities, Monte Carlo, sigma -> 0
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('model,alpha,phi_bar,sigma', MC_POINTS)
+def test_chain_agrees_with_monte_carlo(model, alpha, phi_bar, sigma):
+    """Chain MFPT from the gait lies in the Monte Carlo 95 % interval (MFPT in [10, 1e4])."""
+    chain = ms.solve_with_error(alpha, phi_bar, sigma, model, grid=1000)
+    mc = ms.monte_carlo(alpha, phi_bar, sigma, model, trials=4000, seed=2009)
+    print(json.dumps({'model': model, 'alpha': alpha, 'phi_bar': phi_bar, 'sigma': sigma,
+                      'chain_mfpt': chain.mfpt, 'chain_grid_error': chain.errors['mfpt'],
+                      'mfpt_lambda2': chain.mfpt_lambda2, 'mc_mean': mc.mean,
+                      'mc_ci95': mc.ci95, 'chain_falls': chain.fall_fractions,
+                      'mc_falls': mc.fall_fractions}))
+    assert 10.0 < chain.mfpt < 1e4
+    assert mc.censored == 0
+    assert mc.ci95[0] - chain.errors['mfpt'] <= chain.mfpt <= mc.ci95[1] + chain.errors['mfpt']
+    assert chain.errors['mfpt'] < 1e-3 * chain.mfpt
+    for mode in ter.FALL_MODES:
+        p = chain.fall_fractions[mode]
+        assert abs(mc.fall_fractions[mode] - p) <= 4.0 * math.sqrt(p * (1 - p) / 4000) + 1e-12
+
+
+def test_chain_identities():
+    """Rows are probabilities; pi M = 1/(1 - lambda_2); rows agree with sampling the map."""
+    alpha, phi_bar, sigma, model = 0.6, 0.07, 0.04, 'nonlinear'
+    chain = ms.Chain(alpha, phi_bar, sigma, model, 600)
+    rows = chain.rows(chain.centers)
+    total = rows.fall.sum(axis=1) + np.asarray(rows.forward.sum(axis=1)).ravel()
+    np.testing.assert_allclose(total, 1.0, rtol=0, atol=2 * 2.3e-19 + 1e-13)
+    assert rows.forward.data.min() >= 0.0
+    res = ms.solve(chain)
+    # pi (I - P_T)^-1 1 = (pi 1)/(1 - lambda_2) for the left Perron vector pi.
+    assert float(res.qsd @ (res.mfpt_of_q + 1.0)) == pytest.approx(res.mfpt_lambda2, rel=1e-9)
+    assert res.qsd.sum() == pytest.approx(1.0) and res.qsd.min() >= 0.0
+    # The exact row of one state against the sampled one-step map (same law).
+    k = int(np.argmin(np.abs(chain.centers - chain.q_eq)))
+    q = chain.centers[k]
+    slopes = chain.law.sample(np.random.default_rng(1), 400_000)
+    code, q_next = ms.one_step(model, alpha, np.full(slopes.size, q), slopes)
+    exact = chain.rows(np.array([q]))
+    for j, mode in enumerate((ter.ROLL_BACK, ter.REST, ter.LIFT_OFF)):
+        p = exact.fall[0, j]
+        assert abs(np.mean(code == mode) - p) <= 5 * math.sqrt(p * (1 - p) / slopes.size) + 1e-9
+    fwd = q_next[code == ter.FORWARD_STEP]
+    mean_exact = float((exact.forward @ chain.centers)[0]) / float(exact.forward.sum())
+    assert abs(fwd.mean() - mean_exact) < 5 * fwd.std() / math.sqrt(fwd.size) + chain.dq
+
+
+def test_grid_convergence():
+    """The grid error shrinks about 4x per halving of the cell width (second order)."""
+    e500 = ms.solve_with_error(0.6, 0.07, 0.04, 'nonlinear', 500).errors['mfpt']
+    e1000 = ms.solve_with_error(0.6, 0.07, 0.04, 'nonlinear', 1000).errors['mfpt']
+    assert e1000 < e500 / 2.5
+
+
+@pytest.mark.parametrize('model', MODELS)
+def test_mfpt_blows_up_as_sigma_vanishes(model):
+    """Inside the forming condition MFPT rises monotonically as sigma -> 0, past 1e8."""
+    alpha, phi_bar = 0.4, 0.1
+    sigmas = [0.1, 0.08, 0.06, 0.05, 0.04, 0.03, 0.025]
+    results = [ms.solve(ms.Chain(alpha, phi_bar, s, model, 400)) for s in sigmas]
+    mfpt = [r.mfpt_lambda2 for r in results]
+    print(dict(zip(sigmas, mfpt)))
+    assert all(b > a for a, b in zip(mfpt, mfpt[1:]))
+    assert mfpt[-1] > 1e8 and results[-1].lambda_2 > 1.0 - 1e-8
+    from_gait = [r.mfpt for r in results]
+    assert all(b > a for a, b in zip(from_gait, from_gait[1:]))
+
+
+def test_chain_rejects_bad_input():
+    """Outside the forming condition, sigma <= 0, a bad grid: one-line ParameterErrors."""
+    with pytest.raises(ParameterError, match='forming condition'):
+        ms.Chain(0.4, 0.3, 0.01)
+    with pytest.raises(ParameterError, match='sigma'):
+        ms.Chain(0.4, 0.1, 0.0)
+    with pytest.raises(ParameterError, match='grid'):
+        ms.Chain(0.4, 0.1, 0.01, grid=1)
+    with pytest.raises(ParameterError, match='trials'):
+        ms.monte_carlo(0.4, 0.1, 0.01, trials=1)
