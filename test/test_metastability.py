@@ -288,3 +288,63 @@ def test_chain_rejects_bad_input():
         ms.Chain(0.4, 0.1, 0.01, grid=1)
     with pytest.raises(ParameterError, match='trials'):
         ms.monte_carlo(0.4, 0.1, 0.01, trials=1)
+
+
+# ---------------------------------------------------------------------------
+# CLI module
+# ---------------------------------------------------------------------------
+
+def test_cli_json_matches_core(capsys):
+    """``rimless metastability --json`` reports the core's chain and Monte Carlo numbers."""
+    from rimless_ros.cli import metastability as cli
+    argv = ['--alpha', '0.6', '--phi', '0.19', '--sigma', '0.08', '--grid', '400',
+            '--trials', '500', '--seed', '4', '--json']
+    assert cli.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {'params', 'chain', 'monte_carlo', 'monte_carlo_skipped'}
+    ref = ms.solve_with_error(0.6, 0.19, 0.08, 'nonlinear', 400)
+    assert out['chain']['mfpt'] == pytest.approx(ref.mfpt, rel=1e-12)
+    assert out['chain']['lambda_2'] == pytest.approx(ref.lambda_2, rel=1e-12)
+    assert set(out['chain']['fall_fractions']) == set(ter.FALL_MODES)
+    mc = ms.monte_carlo(0.6, 0.19, 0.08, 'nonlinear', 500, 4)
+    assert out['monte_carlo']['mean'] == mc.mean
+    assert out['monte_carlo']['ci95'] == list(mc.ci95)
+
+
+@pytest.mark.parametrize('argv,needle', [
+    (['--alpha', '0.6', '--phi', '0.07'], '--sigma is required'),
+    (['--alpha', '0.6', '--phi', '0.5', '--sigma', '0.04'], 'forming condition'),
+    (['--alpha', '0.6', '--phi', '0.07', '--sigma', '0'], 'sigma must be in (0, inf)'),
+    (['--alpha', '2', '--phi', '0.07', '--sigma', '0.04'], 'alpha must be in'),
+    (['--alpha', '0.6', '--phi', '0.07', '--sigma', '0.04', '--trials', '1'], '--trials'),
+    (['--alpha', '0.6', '--phi', '0.07', '--sweep'], '--out'),
+    (['--alpha', '0.6', '--phi', '0.07', '--sweep', '--out', 'x.txt'], '.csv or .npz'),
+    (['--alpha', '0.6', '--phi', '0.07', '--sigma', 'nan'], 'finite'),
+])
+def test_cli_bad_arguments(capsys, argv, needle):
+    """Bad input: exit status 2 and one line on stderr naming the value."""
+    from rimless_ros.cli import metastability as cli
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:       # argparse type errors
+        status = exc.code
+    err = capsys.readouterr().err
+    assert status == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_cli_sweep_csv(tmp_path, capsys):
+    """--sweep writes one CSV row per (phi_bar, sigma) with the chain's MFPT; NaN outside."""
+    from rimless_ros.cli import metastability as cli
+    out = tmp_path / 'mfpt.csv'
+    argv = ['--alpha', '0.6', '--phi', '0.07', '--sweep', '--sigma-min', '0.04',
+            '--sigma-max', '0.08', '--sigma-n', '2', '--phi-min', '0.07', '--phi-max', '0.5',
+            '--phi-n', '2', '--grid', '200', '--out', str(out), '--quiet', '--json']
+    assert cli.main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary['cells_solved'] == 2
+    table = np.genfromtxt(out, delimiter=',', names=True)
+    assert table.size == 4
+    assert table['mfpt'][0] == pytest.approx(ms.solve(ms.Chain(0.6, 0.07, 0.04, grid=200)).mfpt,
+                                             rel=1e-12)
+    assert np.isnan(table['mfpt'][2:]).all()       # phi_bar = 0.5: no gait

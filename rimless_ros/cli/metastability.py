@@ -1,0 +1,245 @@
+"""
+``rimless metastability``: mean first-passage time of the wheel on rough terrain.
+
+Usage::
+
+    rimless metastability --alpha A --phi P --sigma S [--model nonlinear|linear]
+                          [--grid N] [--trials T] [--seed S] [--max-steps M] [--json]
+    rimless metastability --sweep --alpha A --phi P --out FILE.csv|FILE.npz
+                          [--sigma-min S0 --sigma-max S1 --sigma-n K]
+                          [--phi-min P0 --phi-max P1 --phi-n J] [--grid N] [--json]
+
+The slope of every stance is drawn from N(phi_bar = P, S^2) truncated to
+|phi| < pi/2 - alpha/2 (:mod:`rimless_ros.core.terrain`); the MFPT comes
+from the Markov chain and from a Monte Carlo of the exact hybrid stances
+(:mod:`rimless_ros.core.metastability`, docs/metastability.md, which also
+lists the JSON keys).  Usable on its own (``python -m
+rimless_ros.cli.metastability ...``) or registered in ``rimless`` through
+``EXTERNAL_COMMANDS`` with :func:`configure_parser` / :func:`run`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+from rimless_ros.cli.main import _fmt, _Parser, _progress, finite_float, format_table
+from rimless_ros.cli.main import json_ready, non_negative_int, positive_int, print_json
+from rimless_ros.cli.main import UsageError
+from rimless_ros.core import metastability as ms
+from rimless_ros.core.params import MODELS, ParameterError
+
+MC_BUDGET = 2e8
+"""Largest expected Monte Carlo work (trials x chain MFPT, stances) run by default."""
+
+SWEEP_FIELDS = ('mfpt', 'mfpt_error', 'mfpt_lambda2', 'lambda_2', 'roll_back', 'rest',
+                'lift_off')
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``rimless metastability`` options to ``parser``."""
+    parser.add_argument('--alpha', type=finite_float, required=True,
+                        help='angle between adjacent legs [rad], in (0, pi/2)')
+    parser.add_argument('--phi', type=finite_float, required=True,
+                        help='mean slope phi_bar [rad], inside the forming condition')
+    parser.add_argument('--sigma', type=finite_float, default=None,
+                        help='slope standard deviation [rad] > 0 (required without --sweep)')
+    parser.add_argument('--model', choices=MODELS, default='nonlinear',
+                        help='stance model (nonlinear)')
+    parser.add_argument('--grid', type=positive_int, default=1000,
+                        help='chain cells on K^- (1000); the error uses grid/2')
+    parser.add_argument('--trials', type=non_negative_int, default=2000,
+                        help='Monte Carlo trials (2000; 0 = no Monte Carlo)')
+    parser.add_argument('--seed', type=non_negative_int, default=0, help='Monte Carlo seed (0)')
+    parser.add_argument('--max-steps', type=positive_int, default=10 ** 7,
+                        help='Monte Carlo censoring length per trial (1e7 stances)')
+    parser.add_argument('--sweep', action='store_true',
+                        help='MFPT over sigma (and over phi_bar with --phi-n > 1)')
+    parser.add_argument('--out', default=None, help='sweep output .csv, or .npz (+ .json)')
+    parser.add_argument('--sigma-min', type=finite_float, default=0.01, help='[rad] (0.01)')
+    parser.add_argument('--sigma-max', type=finite_float, default=0.1, help='[rad] (0.1)')
+    parser.add_argument('--sigma-n', type=positive_int, default=10,
+                        help='sigma values, log-spaced (10)')
+    parser.add_argument('--phi-min', type=finite_float, default=None,
+                        help='[rad] sweep phi_bar from (default: --phi)')
+    parser.add_argument('--phi-max', type=finite_float, default=None,
+                        help='[rad] sweep phi_bar to (default: --phi)')
+    parser.add_argument('--phi-n', type=positive_int, default=1, help='phi_bar values (1)')
+    parser.add_argument('--quiet', action='store_true', help='no sweep progress bar')
+    parser.add_argument('--json', action='store_true', help='machine-readable output')
+
+
+def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
+    """Return the JSON-ready ``chain`` object of one solved chain (see docs)."""
+    c = result.chain
+    return {'grid': c.grid, 'q_range': [c.q_lo, c.q_hi], 'q_eq': c.q_eq,
+            'lambda_2': result.lambda_2, 'mfpt_lambda2': result.mfpt_lambda2,
+            'mfpt': result.mfpt, 'errors': result.errors,
+            'fall_fractions': result.fall_fractions,
+            'fall_fractions_qsd': result.fall_fractions_qsd,
+            'qsd_mean_q': float(result.qsd @ c.centers),
+            'qsd_std_q': float(math.sqrt(max(result.qsd @ c.centers ** 2
+                                              - (result.qsd @ c.centers) ** 2, 0.0))),
+            'nnz': result.nnz, 'seconds': result.seconds}
+
+
+def run_single(args: argparse.Namespace) -> Dict[str, Any]:
+    """Solve the chain (with its grid error) and run the Monte Carlo; return the JSON object."""
+    if args.sigma is None:
+        raise UsageError('--sigma is required (or use --sweep)')
+    if args.grid < 4:
+        raise UsageError(f'--grid must be >= 4 (the error uses grid/2), got {args.grid}')
+    chain = ms.solve_with_error(args.alpha, args.phi, args.sigma, args.model, args.grid)
+    out: Dict[str, Any] = {
+        'params': {'alpha': args.alpha, 'phi_bar': args.phi, 'sigma': args.sigma,
+                   'model': args.model, 'grid': args.grid, 'trials': args.trials,
+                   'seed': args.seed, 'max_steps': args.max_steps},
+        'chain': chain_summary(chain), 'monte_carlo': None, 'monte_carlo_skipped': None}
+    work = args.trials * chain.mfpt
+    if args.trials == 1:
+        raise UsageError('--trials must be 0 (no Monte Carlo) or >= 2, got 1')
+    if args.trials == 0:
+        out['monte_carlo_skipped'] = 'trials = 0'
+    elif not work <= MC_BUDGET:
+        out['monte_carlo_skipped'] = (f'expected work {work:.3g} stances > {MC_BUDGET:.0e} '
+                                      '(chain MFPT x trials); lower --trials')
+    else:
+        mc = ms.monte_carlo(args.alpha, args.phi, args.sigma, args.model, args.trials,
+                            args.seed, args.max_steps)
+        out['monte_carlo'] = {'mean': mc.mean, 'sem': mc.sem, 'ci95': list(mc.ci95),
+                              'fall_fractions': mc.fall_fractions, 'censored': mc.censored,
+                              'stances': mc.stances, 'seconds': mc.seconds,
+                              'steps_per_s': mc.steps_per_s}
+    return out
+
+
+def print_single(out: Dict[str, Any]) -> None:
+    """Print the single-point result as text."""
+    p, c, mc = out['params'], out['chain'], out['monte_carlo']
+    print(f'{p["model"]} rimless wheel on rough terrain: alpha = {p["alpha"]:.10g} rad, '
+          f'phi ~ N({p["phi_bar"]:.10g}, {p["sigma"]:.10g}^2) rad per stance (truncated)')
+    rows: List[List[Any]] = [
+        ['MFPT from the gait (forward impacts)', c['mfpt'], c['errors']['mfpt']],
+        ['1/(1 - lambda_2) (stances)', c['mfpt_lambda2'], c['errors']['mfpt_lambda2']],
+        ['lambda_2', c['lambda_2'], c['errors']['lambda_2']],
+    ]
+    print(format_table(rows, ['chain (grid %d)' % c['grid'], 'value', 'grid error']))
+    if mc is not None:
+        print(f'Monte Carlo ({p["trials"]} trials): MFPT = {mc["mean"]:.6g}, 95 % CI '
+              f'[{mc["ci95"][0]:.6g}, {mc["ci95"][1]:.6g}], {mc["censored"]} censored, '
+              f'{mc["steps_per_s"]:.3g} stances/s')
+    else:
+        print(f'Monte Carlo skipped: {out["monte_carlo_skipped"]}')
+    modes = list(c['fall_fractions'])
+    rows = [['chain, from the gait'] + [c['fall_fractions'][m] for m in modes],
+            ['chain, quasi-stationary'] + [c['fall_fractions_qsd'][m] for m in modes]]
+    if mc is not None:
+        rows.append(['Monte Carlo'] + [mc['fall_fractions'][m] for m in modes])
+    print(format_table(rows, ['fall modes'] + modes))
+
+
+def run_sweep(args: argparse.Namespace) -> Dict[str, Any]:
+    """MFPT over sigma (x phi_bar); write .csv or .npz (+ .json) like ``rimless sweep``."""
+    out = args.out
+    if out is None:
+        raise UsageError('--sweep needs --out FILE.csv or FILE.npz')
+    if not (out.endswith('.csv') or out.endswith('.npz')):
+        raise UsageError(f'--out must end in .csv or .npz, got {out!r}')
+    out_dir = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise UsageError(f'cannot write {out!r}: directory {out_dir!r} does not exist or is '
+                         'not writable')
+    if not 0.0 < args.sigma_min <= args.sigma_max:
+        raise UsageError(f'--sigma-min/--sigma-max must satisfy 0 < min <= max, got '
+                         f'{args.sigma_min}, {args.sigma_max}')
+    if args.grid < 4:
+        raise UsageError(f'--grid must be >= 4 (the error uses grid/2), got {args.grid}')
+    phi_lo = args.phi if args.phi_min is None else args.phi_min
+    phi_hi = args.phi if args.phi_max is None else args.phi_max
+    if not phi_lo <= phi_hi:
+        raise UsageError(f'--phi-min ({phi_lo}) must be <= --phi-max ({phi_hi})')
+    sigma = np.geomspace(args.sigma_min, args.sigma_max, args.sigma_n)
+    phi = np.linspace(phi_lo, phi_hi, args.phi_n) if args.phi_n > 1 else np.array([args.phi])
+    maps = {key: np.full((phi.size, sigma.size), np.nan) for key in SWEEP_FIELDS}
+    for i, phi_bar in enumerate(phi):
+        for j, s in enumerate(sigma):
+            try:
+                res = ms.solve_with_error(args.alpha, float(phi_bar), float(s), args.model,
+                                          args.grid)
+            except ParameterError:
+                if phi.size == 1:
+                    raise
+                continue    # phi_bar outside the forming condition: NaN cells
+            values = {'mfpt': res.mfpt, 'mfpt_error': res.errors['mfpt'],
+                      'mfpt_lambda2': res.mfpt_lambda2, 'lambda_2': res.lambda_2,
+                      **res.fall_fractions}
+            for key in SWEEP_FIELDS:
+                maps[key][i, j] = values[key]
+        if not args.quiet:
+            _progress(i + 1, phi.size)
+    finite = maps['mfpt'][np.isfinite(maps['mfpt'])]
+    summary = {'out': out, 'alpha': args.alpha, 'model': args.model, 'grid': args.grid,
+               'phi_n': int(phi.size), 'sigma_n': int(sigma.size),
+               'phi_range': [float(phi[0]), float(phi[-1])],
+               'sigma_range': [float(sigma[0]), float(sigma[-1])],
+               'cells_solved': int(finite.size),
+               'mfpt_range': [float(finite.min()), float(finite.max())] if finite.size
+               else [None, None]}
+    try:
+        if out.endswith('.npz'):
+            np.savez_compressed(out, phi_bar=phi, sigma=sigma, **maps)
+            with open(out[:-4] + '.json', 'w') as fh:
+                json.dump(json_ready(summary), fh, indent=2, allow_nan=False)
+        else:
+            p_grid, s_grid = np.meshgrid(phi, sigma, indexing='ij')
+            table = np.column_stack([p_grid.ravel(), s_grid.ravel()]
+                                    + [maps[k].ravel() for k in SWEEP_FIELDS])
+            np.savetxt(out, table, delimiter=',', fmt='%.17g',
+                       header=','.join(('phi_bar', 'sigma') + SWEEP_FIELDS), comments='')
+    except OSError as exc:
+        raise UsageError(f'cannot write {out!r}: {exc.strerror}') from None
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rimless metastability`` from parsed arguments; return the exit status."""
+    if args.sweep:
+        summary = run_sweep(args)
+        if args.json:
+            print_json(summary)
+        else:
+            print(f'wrote {summary["out"]}: {summary["phi_n"]} phi_bar x '
+                  f'{summary["sigma_n"]} sigma values')
+            for key, value in summary.items():
+                print(f'  {key}: {_fmt(value)}')
+        return 0
+    out = run_single(args)
+    if args.json:
+        print_json(out)
+    else:
+        print_single(out)
+    return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Stand-alone entry point (same one-line errors and exit status 2 as ``rimless``)."""
+    parser = _Parser(prog='rimless metastability', description=__doc__.split('\n')[1])
+    configure_parser(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except (ParameterError, UsageError) as exc:
+        sys.stderr.write(f'rimless metastability: error: {exc}\n')
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write('rimless metastability: interrupted\n')
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
