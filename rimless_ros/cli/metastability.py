@@ -77,14 +77,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
     """Return the JSON-ready ``chain`` object of one solved chain (see docs)."""
     c = result.chain
+    mean_q = float(result.qsd @ c.centers)
+    var_q = float(result.qsd @ (c.centers - mean_q) ** 2)
     return {'grid': c.grid, 'q_range': [c.q_lo, c.q_hi], 'q_eq': c.q_eq,
             'lambda_2': result.lambda_2, 'mfpt_lambda2': result.mfpt_lambda2,
             'mfpt': result.mfpt, 'errors': result.errors,
             'fall_fractions': result.fall_fractions,
             'fall_fractions_qsd': result.fall_fractions_qsd,
-            'qsd_mean_q': float(result.qsd @ c.centers),
-            'qsd_std_q': float(math.sqrt(max(result.qsd @ c.centers ** 2
-                                              - (result.qsd @ c.centers) ** 2, 0.0))),
+            'qsd_mean_q': mean_q, 'qsd_std_q': math.sqrt(var_q),
             'nnz': result.nnz, 'seconds': result.seconds}
 
 
