@@ -81,6 +81,7 @@ def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
     var_q = float(result.qsd @ (c.centers - mean_q) ** 2)
     return {'grid': c.grid, 'q_range': [c.q_lo, c.q_hi], 'q_eq': c.q_eq,
             'lambda_2': result.lambda_2, 'mfpt_lambda2': result.mfpt_lambda2,
+            'resolved': result.resolved,
             'mfpt': result.mfpt, 'errors': result.errors,
             'fall_fractions': result.fall_fractions,
             'fall_fractions_qsd': result.fall_fractions_qsd,
@@ -129,6 +130,9 @@ def print_single(out: Dict[str, Any]) -> None:
         ['lambda_2', c['lambda_2'], c['errors']['lambda_2']],
     ]
     print(format_table(rows, ['chain (grid %d)' % c['grid'], 'value', 'grid error']))
+    if not c['resolved']:
+        print('note: MFPT > 1e15: the fall probability per stance is below round-off; the '
+              'value is an order of magnitude only')
     if mc is not None:
         print(f'Monte Carlo ({p["trials"]} trials): MFPT = {mc["mean"]:.6g}, 95 % CI '
               f'[{mc["ci95"][0]:.6g}, {mc["ci95"][1]:.6g}], {mc["censored"]} censored, '

@@ -70,6 +70,9 @@ from scipy.sparse.linalg import splu
 TAIL_SIGMAS = 9.0
 """Forward transitions are kept for |phi - phi_bar| <= TAIL_SIGMAS sigma."""
 
+RESOLVED_MFPT = 1e15
+"""MFPT above which the chain's value is not resolved (see :attr:`ChainResult.resolved`)."""
+
 Z95 = 1.959963984540054
 """Two-sided 95 % quantile of the standard normal."""
 
@@ -194,6 +197,15 @@ class Chain:
         self.dq = (self.q_hi - self.q_lo) / grid
         self.centers = 0.5 * (self.edges[:-1] + self.edges[1:])
 
+    def all_rows(self, max_entries: int = 4_000_000) -> ChainRows:
+        """Rows of all cell centres, built in chunks of at most ~``max_entries`` entries."""
+        size = max(1, max_entries // self.grid)
+        parts = [self.rows(self.centers[k:k + size]) for k in range(0, self.grid, size)]
+        if len(parts) == 1:
+            return parts[0]
+        return ChainRows(fall=np.concatenate([p.fall for p in parts]),
+                         forward=sparse.vstack([p.forward for p in parts], format='csr'))
+
     def rows(self, q: np.ndarray) -> ChainRows:
         """Exact transition rows of the states ``q`` (any values in [q_lo, q_hi])."""
         q = np.asarray(q, dtype=float)
@@ -221,6 +233,8 @@ class Chain:
         ka = np.clip(np.floor((qa - self.q_lo) / self.dq).astype(np.int64), 0, top)
         kb = np.clip(np.floor((qb - self.q_lo) / self.dq).astype(np.int64), ka, top)
         counts = kb - ka + 1
+        if row.size == 0:
+            return ChainRows(fall=fall, forward=sparse.csr_matrix((n, self.grid)))
         # Edge values of each piece: phi_a, the cell edges inside, phi_b.
         n_edges = counts + 1
         first = np.concatenate(([0], np.cumsum(n_edges)[:-1]))
@@ -259,6 +273,17 @@ class ChainResult:
     nnz: int
     seconds: float
     errors: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def resolved(self) -> bool:
+        """
+        Tell whether the MFPT is below RESOLVED_MFPT (1e15).
+
+        Beyond it the fall probability per stance approaches round-off
+        (1e-16) and the dropped forward tails (slopes beyond 9 sigma,
+        2.3e-19 per stance), so the value is only an order of magnitude.
+        """
+        return self.mfpt_lambda2 < RESOLVED_MFPT
 
 
 def _perron(lu: object, n: int, trans: str) -> np.ndarray:
@@ -309,7 +334,7 @@ def _fractions(mass: np.ndarray) -> Dict[str, float]:
 def solve(chain: Chain) -> ChainResult:
     """Build and solve ``chain``: lambda_2, QSD, MFPT(q) and from the gait, fall modes."""
     t0 = time.perf_counter()
-    rows = chain.rows(chain.centers)
+    rows = chain.all_rows()
     p_t = rows.forward
     n = chain.grid
     a = (sparse.identity(n, format='csr') - p_t).tocsc()

@@ -1,0 +1,204 @@
+#!/usr/bin/env python3
+"""
+Benchmark the rough-terrain chain and Monte Carlo (rimless_ros.core.metastability).
+
+Run ``.venv/bin/python bench/bench_metastability.py [--quick] [--json]``.  A
+script, not a test: it always exits 0 and prints ``MISSED`` next to a missed
+target.  Timings are min and median of ``repeats`` runs (``time.perf_counter``)
+after a warm-up; the machine load (os.getloadavg) is printed with them.
+
+1. chain: build + solve (rows, LU, QSD, MFPT(q), fall modes) of the exact
+   chain at the test point (nonlinear, alpha, phi_bar, sigma) = (0.6, 0.07,
+   0.04) for grids 1000, 2000, 4000, and at 10^4 states for a wide kernel
+   (alpha = 0.2, phi_bar = 0.0779, sigma = 0.04, MFPT ~ 5.6e3) and a narrow
+   one (alpha = 0.1, phi_bar = 2.5e-4, sigma = 6e-5; its MFPT is far beyond the
+   resolved range, so that point only times the linear algebra).  The exact CDF rows have
+   ~ (kernel width / domain) N^2 nonzeros, so the time depends on the kernel.
+   Baseline: the same rows built one state at a time (Python loop over
+   ``Chain.rows``), on 200 states, scaled to the grid.  Target: 10^4 states in
+   <= 1 s.
+2. Monte Carlo at the test point: the vectorized closed-form trials
+   (``metastability.monte_carlo``) against a ``HybridSimulator.step()`` loop
+   with a ``NormalTerrain`` and against ``hybrid.simulate(..., terrain=...)``
+   (closed-form terrain batches of one trial), in stances per second.
+   Target: >= 1e6 stances/s.
+
+JSON keys (``--json``): ``machine`` (python, numpy, scipy, cpu_count,
+loadavg_1min at start, loadavg_1min_end, date), ``chain`` (list of {label,
+alpha, phi_bar, sigma, grid, nnz, mfpt, seconds_min, seconds_median,
+baseline_build_seconds_scaled, ratio_build (baseline / ours rows), target_s
+(only for 10^4), met}), ``monte_carlo`` ({trials, stances_per_s_min,
+stances_per_s_median, step_loop_stances_per_s, simulate_stances_per_s,
+ratio_step_loop, ratio_simulate, target, met}), ``targets_met``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+from rimless_ros.core import hybrid, metastability as ms, terrain as ter
+from rimless_ros.core.params import WheelParams
+import scipy
+
+TEST_POINT = ('nonlinear', 0.6, 0.07, 0.04)
+
+
+def timings(fn: Callable[[], object], repeats: int) -> List[float]:
+    """Run ``fn`` once to warm up, then ``repeats`` times; return the durations [s]."""
+    fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def load() -> Optional[float]:
+    """Return the 1-minute load average (None where unavailable)."""
+    return round(os.getloadavg()[0], 2) if hasattr(os, 'getloadavg') else None
+
+
+def bench_chain(label: str, model: str, alpha: float, phi_bar: float, sigma: float,
+                grid: int, repeats: int, target: Optional[float]) -> Dict[str, object]:
+    """Time build + solve of one chain; baseline: rows one state at a time (scaled)."""
+    result: List[ms.ChainResult] = []
+    times = timings(lambda: result.append(ms.solve(ms.Chain(alpha, phi_bar, sigma, model,
+                                                            grid))), repeats)
+    chain = ms.Chain(alpha, phi_bar, sigma, model, grid)
+    t0 = time.perf_counter()
+    rows_ours = chain.all_rows()
+    ours_rows = time.perf_counter() - t0
+    subset = chain.centers[:: max(1, grid // 200)]
+    t0 = time.perf_counter()
+    for q in subset:
+        chain.rows(np.array([q]))
+    base = (time.perf_counter() - t0) * grid / subset.size
+    best = min(times)
+    return {'label': label, 'model': model, 'alpha': alpha, 'phi_bar': phi_bar,
+            'sigma': sigma, 'grid': grid, 'nnz': int(rows_ours.forward.nnz),
+            'mfpt': result[-1].mfpt, 'seconds_min': best,
+            'seconds_median': statistics.median(times),
+            'baseline_build_seconds_scaled': base, 'ratio_build': base / ours_rows,
+            'target_s': target, 'met': None if target is None else best <= target}
+
+
+def bench_monte_carlo(trials: int, loop_trials: int, repeats: int) -> Dict[str, object]:
+    """Stances per second: vectorized Monte Carlo vs step loop vs simulate() per trial."""
+    model, alpha, phi_bar, sigma = TEST_POINT
+    runs: List[ms.MonteCarloResult] = []
+    seeds = iter(range(1000))
+    times = timings(lambda: runs.append(ms.monte_carlo(alpha, phi_bar, sigma, model, trials,
+                                                       next(seeds))), repeats)
+    stances = [r.stances for r in runs[1:]]
+    rates = [s / t for s, t in zip(stances, times)]
+    params = WheelParams(alpha=alpha, phi=phi_bar)
+    q_eq = float(ms.delta_e_per_mgl(model, alpha, phi_bar)) / math.sin(alpha) ** 2
+    v0 = math.cos(alpha) * params.omega * math.sqrt(2.0 * q_eq)
+
+    def step_loop() -> int:
+        count = 0
+        for seed in range(loop_trials):
+            sim = hybrid.HybridSimulator(params, model, v0,
+                                         terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed))
+            while True:
+                count += 1
+                impact = sim.step()
+                if impact is None or impact.direction != hybrid.FORWARD:
+                    break
+        return count
+
+    def simulate_trials() -> int:
+        count = 0
+        for seed in range(loop_trials):
+            res = hybrid.simulate(params, model, 10 ** 6, v0,
+                                  terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed))
+            forward = res.forward
+            count += (int(np.argmin(forward)) if not forward.all() else forward.size) + 1
+        return count
+
+    base = {}
+    for name, fn in (('step_loop', step_loop), ('simulate', simulate_trials)):
+        best = math.inf
+        n = 0
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            n = fn()
+            best = min(best, time.perf_counter() - t0)
+        base[name] = n / best
+    best_rate = max(rates)
+    return {'trials': trials, 'stances_per_s_min': min(rates),
+            'stances_per_s_median': statistics.median(rates),
+            'mfpt': runs[-1].mean, 'step_loop_stances_per_s': base['step_loop'],
+            'simulate_stances_per_s': base['simulate'],
+            'ratio_step_loop': best_rate / base['step_loop'],
+            'ratio_simulate': best_rate / base['simulate'], 'target': 1e6,
+            'met': min(rates) >= 1e6}
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the benchmark; print a table (or JSON); always return 0."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--quick', action='store_true', help='fewer repeats, no 4000 grid')
+    parser.add_argument('--json', action='store_true', help='one JSON object')
+    args = parser.parse_args(argv)
+    repeats = 3
+    report: Dict[str, object] = {'machine': {
+        'python': platform.python_version(), 'numpy': np.__version__,
+        'scipy': scipy.__version__, 'cpu_count': os.cpu_count(), 'loadavg_1min': load(),
+        'date': datetime.datetime.now().isoformat(timespec='seconds')}}
+    model, alpha, phi_bar, sigma = TEST_POINT
+    chains = []
+    for grid in ((1000, 2000) if args.quick else (1000, 2000, 4000)):
+        chains.append(bench_chain('test point', model, alpha, phi_bar, sigma, grid,
+                                  repeats if grid <= 2000 else 1, None))
+    chains.append(bench_chain('10^4 narrow kernel*', 'nonlinear', 0.1, 2.5e-4, 6e-5,
+                              10_000, repeats, 1.0))
+    if not args.quick:
+        chains.append(bench_chain('10^4, wide kernel', 'nonlinear', 0.2, 0.0779, 0.04,
+                                  10_000, 1, 1.0))
+    report['chain'] = chains
+    report['monte_carlo'] = bench_monte_carlo(20_000 if not args.quick else 5000,
+                                              20 if not args.quick else 5, repeats)
+    report['machine']['loadavg_1min_end'] = load()
+    report['targets_met'] = bool(all(c['met'] for c in chains if c['met'] is not None)
+                                 and report['monte_carlo']['met'])
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        sys.stdout.write('\n')
+        return 0
+    m = report['machine']
+    print(f'machine: python {m["python"]}, numpy {m["numpy"]}, scipy {m["scipy"]}, '
+          f'{m["cpu_count"]} CPUs, load {m["loadavg_1min"]} -> {m["loadavg_1min_end"]}')
+    print('chain build + solve (exact CDF rows, LU, QSD, MFPT):')
+    for c in chains:
+        flag = '' if c['met'] is None else ('  met' if c['met'] else '  MISSED (target 1 s)')
+        print(f'  {c["label"]:20s} alpha={c["alpha"]:<4g} phi_bar={c["phi_bar"]:<7g} '
+              f'sigma={c["sigma"]:<6g} N={c["grid"]:<6d} nnz={c["nnz"]:<9d} '
+              f'MFPT={c["mfpt"]:.4g}  {c["seconds_min"]:.3f} s (median '
+              f'{c["seconds_median"]:.3f}); rows {c["ratio_build"]:.0f}x the per-state '
+              f'loop{flag}')
+    mc = report['monte_carlo']
+    print(f'Monte Carlo at {TEST_POINT}: {mc["trials"]} trials, MFPT {mc["mfpt"]:.4g}: '
+          f'{mc["stances_per_s_min"]:.3g} stances/s (min; median '
+          f'{mc["stances_per_s_median"]:.3g}) = {mc["ratio_step_loop"]:.0f}x the step() loop '
+          f'({mc["step_loop_stances_per_s"]:.3g}/s), {mc["ratio_simulate"]:.0f}x simulate() '
+          f'per trial ({mc["simulate_stances_per_s"]:.3g}/s)'
+          + ('' if mc['met'] else '  MISSED (target 1e6/s)'))
+    print('  * MFPT unresolved (> 1e15, ChainResult.resolved): a linear-algebra timing only')
+    print(f'targets met: {report["targets_met"]}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
