@@ -348,3 +348,29 @@ def test_cli_sweep_csv(tmp_path, capsys):
     assert table['mfpt'][0] == pytest.approx(ms.solve(ms.Chain(0.6, 0.07, 0.04, grid=200)).mfpt,
                                              rel=1e-12)
     assert np.isnan(table['mfpt'][2:]).all()       # phi_bar = 0.5: no gait
+
+
+def test_quadrature_rows_and_iterative_solver():
+    """The moment quadrature converges to the exact chain; GMRES/ARPACK = LU."""
+    alpha, phi_bar, sigma, model = 0.6, 0.07, 0.04, 'nonlinear'
+    exact = ms.solve(ms.Chain(alpha, phi_bar, sigma, model, 1000))
+    iterative = ms.solve(ms.Chain(alpha, phi_bar, sigma, model, 1000), solver='iterative')
+    assert iterative.mfpt == pytest.approx(exact.mfpt, rel=1e-9)
+    assert iterative.mfpt_lambda2 == pytest.approx(exact.mfpt_lambda2, rel=1e-9)
+    np.testing.assert_allclose(iterative.qsd, exact.qsd, rtol=0, atol=1e-9 * exact.qsd.max())
+    diffs = []
+    for bins in (16, 32, 64):
+        quad = ms.solve(ms.Chain(alpha, phi_bar, sigma, model, 1000, method='quadrature',
+                                 bins=bins))
+        rows = quad.chain.all_rows()
+        total = rows.fall.sum(axis=1) + np.asarray(rows.forward.sum(axis=1)).ravel()
+        np.testing.assert_allclose(total, 1.0, rtol=0, atol=1e-12)
+        diffs.append(abs(quad.mfpt - exact.mfpt) / exact.mfpt)
+    print(dict(zip((16, 32, 64), diffs)))
+    for mode in ter.FALL_MODES:
+        assert quad.fall_fractions[mode] == pytest.approx(exact.fall_fractions[mode],
+                                                          rel=2e-3, abs=1e-12)
+    # O(bin width^4) until the grid error of the exact chain (~3e-4 here) is reached.
+    assert diffs[1] < diffs[0] / 8 and diffs[2] < 5e-4
+    with pytest.raises(ParameterError, match='method'):
+        ms.Chain(alpha, phi_bar, sigma, model, 100, method='sampled')

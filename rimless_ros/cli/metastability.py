@@ -4,7 +4,8 @@
 Usage::
 
     rimless metastability --alpha A --phi P --sigma S [--model nonlinear|linear]
-                          [--grid N] [--trials T] [--seed S] [--max-steps M] [--json]
+                          [--grid N] [--method exact|quadrature] [--bins B]
+                          [--trials T] [--seed S] [--max-steps M] [--json]
     rimless metastability --sweep --alpha A --phi P --out FILE.csv|FILE.npz
                           [--sigma-min S0 --sigma-max S1 --sigma-n K]
                           [--phi-min P0 --phi-max P1 --phi-n J] [--grid N] [--json]
@@ -37,6 +38,9 @@ from rimless_ros.core.params import MODELS, ParameterError
 MC_BUDGET = 2e8
 """Largest expected Monte Carlo work (trials x chain MFPT, stances) run by default."""
 
+LU_MAX_GRID = 4000
+"""Largest grid solved with the sparse LU; larger chains use the iterative solver."""
+
 SWEEP_FIELDS = ('mfpt', 'mfpt_error', 'mfpt_lambda2', 'lambda_2', 'roll_back', 'rest',
                 'lift_off')
 
@@ -53,6 +57,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help='stance model (nonlinear)')
     parser.add_argument('--grid', type=positive_int, default=1000,
                         help='chain cells on K^- (1000); the error uses grid/2')
+    parser.add_argument('--method', choices=ms.METHODS, default='exact',
+                        help='chain rows: exact CDF per cell, or moment quadrature (exact)')
+    parser.add_argument('--bins', type=positive_int, default=64,
+                        help='slope bins of the quadrature method (64)')
     parser.add_argument('--trials', type=non_negative_int, default=2000,
                         help='Monte Carlo trials (2000; 0 = no Monte Carlo)')
     parser.add_argument('--seed', type=non_negative_int, default=0, help='Monte Carlo seed (0)')
@@ -74,12 +82,19 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', action='store_true', help='machine-readable output')
 
 
+def chain_options(args: argparse.Namespace) -> Dict[str, Any]:
+    """Row method, bins and solver: SuperLU up to LU_MAX_GRID cells, GMRES/ARPACK above."""
+    return {'method': args.method, 'bins': args.bins,
+            'solver': 'lu' if args.grid <= LU_MAX_GRID else 'iterative'}
+
+
 def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
     """Return the JSON-ready ``chain`` object of one solved chain (see docs)."""
     c = result.chain
     mean_q = float(result.qsd @ c.centers)
     var_q = float(result.qsd @ (c.centers - mean_q) ** 2)
-    return {'grid': c.grid, 'q_range': [c.q_lo, c.q_hi], 'q_eq': c.q_eq,
+    return {'grid': c.grid, 'method': c.method, 'bins': c.bins if c.method != 'exact' else None,
+            'q_range': [c.q_lo, c.q_hi], 'q_eq': c.q_eq,
             'lambda_2': result.lambda_2, 'mfpt_lambda2': result.mfpt_lambda2,
             'resolved': result.resolved,
             'mfpt': result.mfpt, 'errors': result.errors,
@@ -95,10 +110,12 @@ def run_single(args: argparse.Namespace) -> Dict[str, Any]:
         raise UsageError('--sigma is required (or use --sweep)')
     if args.grid < 4:
         raise UsageError(f'--grid must be >= 4 (the error uses grid/2), got {args.grid}')
-    chain = ms.solve_with_error(args.alpha, args.phi, args.sigma, args.model, args.grid)
+    chain = ms.solve_with_error(args.alpha, args.phi, args.sigma, args.model, args.grid,
+                                **chain_options(args))
     out: Dict[str, Any] = {
         'params': {'alpha': args.alpha, 'phi_bar': args.phi, 'sigma': args.sigma,
-                   'model': args.model, 'grid': args.grid, 'trials': args.trials,
+                   'model': args.model, 'grid': args.grid, 'method': args.method,
+                   'bins': args.bins, 'trials': args.trials,
                    'seed': args.seed, 'max_steps': args.max_steps},
         'chain': chain_summary(chain), 'monte_carlo': None, 'monte_carlo_skipped': None}
     work = args.trials * chain.mfpt
@@ -174,7 +191,7 @@ def run_sweep(args: argparse.Namespace) -> Dict[str, Any]:
         for j, s in enumerate(sigma):
             try:
                 res = ms.solve_with_error(args.alpha, float(phi_bar), float(s), args.model,
-                                          args.grid)
+                                          args.grid, **chain_options(args))
             except ParameterError:
                 if phi.size == 1:
                     raise

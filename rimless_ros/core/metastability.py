@@ -67,6 +67,9 @@ from rimless_ros.core.theory import walks_raw
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
+METHODS = ('exact', 'quadrature')
+"""Row constructions of :class:`Chain`: exact CDF per destination cell, or moment quadrature."""
+
 TAIL_SIGMAS = 9.0
 """Forward transitions are kept for |phi - phi_bar| <= TAIL_SIGMAS sigma."""
 
@@ -171,8 +174,15 @@ class Chain:
     """
 
     def __init__(self, alpha: float, phi_bar: float, sigma: float, model: str = NONLINEAR,
-                 grid: int = 2000, tail: float = TAIL_SIGMAS) -> None:
+                 grid: int = 2000, tail: float = TAIL_SIGMAS, method: str = 'exact',
+                 bins: int = 32) -> None:
         """Validate; the gait of phi_bar must exist (the forming condition of walking)."""
+        if method not in METHODS:
+            raise ParameterError(f'method must be one of {" | ".join(METHODS)}, got {method!r}')
+        if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
+            raise ParameterError(f'bins must be an integer in [1, inf), got {bins!r}')
+        self.method = method
+        self.bins = bins
         self.alpha = check_alpha(alpha)
         self.phi_bar = check_phi(phi_bar, self.alpha)
         self.model = check_model(model)
@@ -199,8 +209,9 @@ class Chain:
 
     def all_rows(self, max_entries: int = 4_000_000) -> ChainRows:
         """Rows of all cell centres, built in chunks of at most ~``max_entries`` entries."""
-        size = max(1, max_entries // self.grid)
-        parts = [self.rows(self.centers[k:k + size]) for k in range(0, self.grid, size)]
+        rows = self.rows if self.method == 'exact' else self.rows_quadrature
+        size = max(1, max_entries // (self.grid if self.method == 'exact' else 8 * self.bins))
+        parts = [rows(self.centers[k:k + size]) for k in range(0, self.grid, size)]
         if len(parts) == 1:
             return parts[0]
         return ChainRows(fall=np.concatenate([p.fall for p in parts]),
@@ -257,6 +268,62 @@ class Chain:
         block.sum_duplicates()
         return ChainRows(fall=fall, forward=block)
 
+    def rows_quadrature(self, q: np.ndarray) -> ChainRows:
+        """
+        Transition rows with a moment-matched slope quadrature (``method='quadrature'``).
+
+        Fall probabilities are exact (as in :meth:`rows`).  The kept slope
+        range is cut into ``bins`` equal bins, and these again at the
+        breakpoints of each state; every forward piece is replaced by the two
+        nodes mu +/- s of its truncated-normal mean mu and standard deviation s
+        (half the piece's exact mass each: the first two moments of the slope
+        are exact), and each node's destination is split linearly between the
+        two nearest cell centres.  About 4 (bins + 10) nonzeros per row instead
+        of the whole kernel, with an O(bin width^4 + dq^2) error.
+        """
+        q = np.asarray(q, dtype=float)
+        n = q.size
+        alpha, model = self.alpha, self.model
+        w = 2.0 * math.cos(alpha) ** 2 * q
+        edges = np.linspace(self.phi_lo, self.phi_hi, self.bins + 1)
+        cuts = np.sort(np.concatenate((slope_breakpoints(model, alpha, w),
+                                       np.broadcast_to(edges, (n, edges.size))), axis=1),
+                       axis=1)
+        lo, hi = cuts[:, :-1], cuts[:, 1:]
+        code, _ = ter.stance_outcome(model, alpha, 1.0, 1.0, 1.0, np.sqrt(w)[:, None],
+                                     0.5 * (lo + hi))
+        mass = self.law.mass(lo, hi)
+        fall = np.stack([np.where(code == k, mass, 0.0).sum(axis=1)
+                         for k in (ter.ROLL_BACK, ter.REST, ter.LIFT_OFF)], axis=1)
+        inside = (code == ter.FORWARD_STEP) & (lo >= self.phi_lo) & (hi <= self.phi_hi) & (
+            hi > lo)
+        row, piece = np.nonzero(inside)
+        law = self.law
+        x = (lo[row, piece] - law.phi_bar) / law.sigma
+        y = (hi[row, piece] - law.phi_bar) / law.sigma
+        z = ter.normal_mass(x, y)
+        good = z > 0.0
+        row, x, y, z = row[good], x[good], y[good], z[good]
+        pdf_x = np.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+        pdf_y = np.exp(-0.5 * y * y) / math.sqrt(2.0 * math.pi)
+        mu = (pdf_x - pdf_y) / z
+        var = 1.0 + (x * pdf_x - y * pdf_y) / z - mu * mu
+        sd = np.sqrt(np.clip(var, 0.0, 0.25 * (y - x) ** 2))
+        mu = np.clip(mu, x, y)
+        nodes = law.phi_bar + law.sigma * np.concatenate((mu - sd, mu + sd))
+        weight = np.concatenate((z, z)) / (2.0 * law.z)
+        owner = np.concatenate((row, row))
+        dest = 0.5 * w[owner] + delta_e_per_mgl(model, alpha, nodes)
+        t = np.clip((dest - self.centers[0]) / self.dq, 0.0, self.grid - 1.0)
+        k = np.minimum(np.floor(t).astype(np.int64), self.grid - 2)
+        frac = t - k
+        block = sparse.coo_matrix(
+            (np.concatenate((weight * (1.0 - frac), weight * frac)),
+             (np.concatenate((owner, owner)), np.concatenate((k, k + 1)))),
+            shape=(n, self.grid)).tocsr()
+        block.sum_duplicates()
+        return ChainRows(fall=fall, forward=block)
+
 
 @dataclass
 class ChainResult:
@@ -306,6 +373,28 @@ def _perron(lu: object, n: int, trans: str) -> np.ndarray:
     return vec
 
 
+def _eig_perron(matrix: sparse.spmatrix) -> np.ndarray:
+    """Perron vector (sum 1) of a non-negative sparse matrix by ARPACK (largest modulus)."""
+    from scipy.sparse.linalg import eigs
+    _, vecs = eigs(matrix, k=1, which='LM', tol=1e-15, maxiter=100_000)
+    vec = np.abs(np.real(vecs[:, 0]))
+    return vec / vec.sum()
+
+
+def _gmres_solve(a: sparse.spmatrix) -> Callable[[np.ndarray], np.ndarray]:
+    """Return b -> a^-1 b by GMRES (restart 100, rtol 1e-13), column by column."""
+    from scipy.sparse.linalg import gmres
+
+    def run(b: np.ndarray) -> np.ndarray:
+        cols = b.reshape(b.shape[0], -1)
+        out = np.empty_like(cols)
+        for j in range(cols.shape[1]):
+            out[:, j], _ = gmres(a, cols[:, j], rtol=1e-13, atol=0.0, restart=100,
+                                 maxiter=100)
+        return out.reshape(b.shape)
+    return run
+
+
 def _solve_deflated(lu: object, rhs: np.ndarray, pi: np.ndarray, u: np.ndarray,
                     gap: float) -> np.ndarray:
     """
@@ -319,7 +408,7 @@ def _solve_deflated(lu: object, rhs: np.ndarray, pi: np.ndarray, u: np.ndarray,
     pu = float(pi @ u)
     along = (pi @ rhs) / pu                               # one coefficient per column
     z = rhs - np.outer(u, along)
-    x = lu.solve(np.ascontiguousarray(z))
+    x = (lu.solve if hasattr(lu, 'solve') else lu)(np.ascontiguousarray(z))
     x -= np.outer(u, (pi @ x) / pu)
     return x + np.outer(u, along / gap) if gap > 0.0 else np.full_like(x, math.inf)
 
@@ -331,23 +420,36 @@ def _fractions(mass: np.ndarray) -> Dict[str, float]:
             for name, x in zip(ter.FALL_MODES, mass)}
 
 
-def solve(chain: Chain) -> ChainResult:
-    """Build and solve ``chain``: lambda_2, QSD, MFPT(q) and from the gait, fall modes."""
+def solve(chain: Chain, solver: str = 'lu') -> ChainResult:
+    """
+    Build and solve ``chain``: lambda_2, QSD, MFPT(q) and from the gait, fall modes.
+
+    ``solver``: ``'lu'`` (SuperLU of I - P_T, Perron vectors by inverse
+    iteration) or ``'iterative'`` (Perron vectors by ARPACK, the deflated
+    systems by GMRES; for large chains whose LU fills in).
+    """
+    if solver not in ('lu', 'iterative'):
+        raise ParameterError(f"solver must be 'lu' or 'iterative', got {solver!r}")
     t0 = time.perf_counter()
     rows = chain.all_rows()
     p_t = rows.forward
     n = chain.grid
-    a = (sparse.identity(n, format='csr') - p_t).tocsc()
-    lu = splu(a)
     r = rows.fall.sum(axis=1)
-    pi = _perron(lu, n, trans='T')          # left: the quasi-stationary distribution
-    u = _perron(lu, n, trans='N')           # right
+    if solver == 'lu':
+        lu = splu((sparse.identity(n, format='csr') - p_t).tocsc())
+        pi = _perron(lu, n, trans='T')      # left: the quasi-stationary distribution
+        u = _perron(lu, n, trans='N')       # right
+    else:
+        pi = _eig_perron(p_t.T.tocsr())
+        u = _eig_perron(p_t)
+        lu = _gmres_solve((sparse.identity(n, format='csr') - p_t).tocsr())
     gap = float(pi @ r)                     # 1 - lambda_2 = pi r / pi 1 (pi 1 = 1)
     lambda_2 = 1.0 - gap
     rhs = np.column_stack((np.ones(n), rows.fall))
     sol = _solve_deflated(lu, rhs, pi, u, gap)
     stances, absorbed = sol[:, 0], sol[:, 1:]
-    gait = chain.rows(np.array([chain.q_eq]))
+    gait = (chain.rows if chain.method == 'exact' else chain.rows_quadrature)(
+        np.array([chain.q_eq]))
     p_eq = gait.forward
     mfpt = float((p_eq @ stances)[0])
     from_gait = gait.fall[0] + np.asarray(p_eq @ absorbed).ravel()
@@ -362,16 +464,22 @@ def solve(chain: Chain) -> ChainResult:
 
 
 def solve_with_error(alpha: float, phi_bar: float, sigma: float, model: str = NONLINEAR,
-                     grid: int = 2000) -> ChainResult:
+                     grid: int = 2000, method: str = 'exact', bins: int = 32,
+                     solver: str = 'lu') -> ChainResult:
     """
     :func:`solve` on ``grid`` cells, with grid-convergence errors from ``grid // 2`` cells.
 
     ``errors``: ``mfpt``, ``mfpt_lambda2``, ``lambda_2`` (absolute differences)
     and ``mfpt_of_q`` (max over the coarse cells of |M_N - M_(N/2)| / max M_N,
-    the fine values averaged over the two halves of each coarse cell).
+    the fine values averaged over the two halves of each coarse cell).  With
+    ``method='quadrature'`` the slope bins are the same in both, so that
+    error covers the grid only; ``mfpt_quadrature`` is the difference to
+    ``bins // 2`` bins (the quadrature error is O(bin width^4), so this
+    bounds it conservatively).
     """
-    fine = solve(Chain(alpha, phi_bar, sigma, model, grid))
-    coarse = solve(Chain(alpha, phi_bar, sigma, model, max(2, grid // 2)))
+    fine = solve(Chain(alpha, phi_bar, sigma, model, grid, method=method, bins=bins), solver)
+    coarse = solve(Chain(alpha, phi_bar, sigma, model, max(2, grid // 2), method=method,
+                         bins=bins), solver)
     fine_on_coarse = fine.mfpt_of_q[:2 * coarse.chain.grid].reshape(-1, 2).mean(axis=1)
     fine.errors = {
         'grid_coarse': coarse.chain.grid,
@@ -381,6 +489,10 @@ def solve_with_error(alpha: float, phi_bar: float, sigma: float, model: str = NO
         'mfpt_of_q': float(np.max(np.abs(fine_on_coarse - coarse.mfpt_of_q))
                            / max(float(np.max(fine.mfpt_of_q)), 1e-300)),
     }
+    if method == 'quadrature':
+        half = solve(Chain(alpha, phi_bar, sigma, model, grid, method=method,
+                           bins=max(1, bins // 2)), solver)
+        fine.errors['mfpt_quadrature'] = abs(fine.mfpt - half.mfpt)
     return fine
 
 
