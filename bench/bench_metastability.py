@@ -7,16 +7,15 @@ script, not a test: it always exits 0 and prints ``MISSED`` next to a missed
 target.  Timings are min and median of ``repeats`` runs (``time.perf_counter``)
 after a warm-up; the machine load (os.getloadavg) is printed with them.
 
-1. chain: build + solve (rows, LU, QSD, MFPT(q), fall modes) of the exact
-   chain at the test point (nonlinear, alpha, phi_bar, sigma) = (0.6, 0.07,
-   0.04) for grids 1000, 2000, 4000, and at 10^4 states for a wide kernel
-   (alpha = 0.2, phi_bar = 0.0779, sigma = 0.04, MFPT ~ 5.6e3) and a narrow
-   one (alpha = 0.1, phi_bar = 2.5e-4, sigma = 6e-5; its MFPT is far beyond the
-   resolved range, so that point only times the linear algebra).  The exact CDF rows have
-   ~ (kernel width / domain) N^2 nonzeros, so the time depends on the kernel.
-   Baseline: the same rows built one state at a time (Python loop over
-   ``Chain.rows``), on 200 states, scaled to the grid.  Target: 10^4 states in
-   <= 1 s.
+1. chain: build + solve (rows, LU or GMRES, QSD, MFPT(q), fall modes) at the
+   test point (nonlinear, alpha, phi_bar, sigma) = (0.6, 0.07, 0.04): the
+   exact CDF rows with the sparse LU for grids 1000, 2000, 4000 (they have
+   ~0.63 N^2 nonzeros here, so 10^4 cells would be 6e7), and 10^4 cells with
+   the moment-quadrature rows (32 and 64 slope bins, ~4 (bins + 10)
+   nonzeros per row) and the ARPACK/GMRES solver; without --quick also both
+   at 10^4 cells at (0.2, 0.0779, 0.04) (MFPT ~ 5.6e3, exact rows 0.25 N^2).
+   Baseline for the rows: the same rows built one state at a time (Python
+   loop), on 200 states, scaled to the grid.  Target: 10^4 states <= 1 s.
 2. Monte Carlo at the test point: the vectorized closed-form trials
    (``metastability.monte_carlo``) against a ``HybridSimulator.step()`` loop
    with a ``NormalTerrain`` and against ``hybrid.simulate(..., terrain=...)``
@@ -25,7 +24,8 @@ after a warm-up; the machine load (os.getloadavg) is printed with them.
 
 JSON keys (``--json``): ``machine`` (python, numpy, scipy, cpu_count,
 loadavg_1min at start, loadavg_1min_end, date), ``chain`` (list of {label,
-alpha, phi_bar, sigma, grid, nnz, mfpt, seconds_min, seconds_median,
+alpha, phi_bar, sigma, grid, method, bins, solver, nnz, mfpt, seconds_min,
+seconds_median,
 baseline_build_seconds_scaled, ratio_build (baseline / ours rows), target_s
 (only for 10^4), met}), ``monte_carlo`` ({trials, stances_per_s_min,
 stances_per_s_median, step_loop_stances_per_s, simulate_stances_per_s,
@@ -70,25 +70,30 @@ def load() -> Optional[float]:
 
 
 def bench_chain(label: str, model: str, alpha: float, phi_bar: float, sigma: float,
-                grid: int, repeats: int, target: Optional[float]) -> Dict[str, object]:
+                grid: int, repeats: int, target: Optional[float], method: str = 'exact',
+                bins: int = 32, solver: str = 'lu') -> Dict[str, object]:
     """Time build + solve of one chain; baseline: rows one state at a time (scaled)."""
     result: List[ms.ChainResult] = []
-    times = timings(lambda: result.append(ms.solve(ms.Chain(alpha, phi_bar, sigma, model,
-                                                            grid))), repeats)
-    chain = ms.Chain(alpha, phi_bar, sigma, model, grid)
+
+    def make() -> ms.Chain:
+        return ms.Chain(alpha, phi_bar, sigma, model, grid, method=method, bins=bins)
+    times = timings(lambda: result.append(ms.solve(make(), solver)), repeats)
+    chain = make()
+    rows_fn = chain.rows if method == 'exact' else chain.rows_quadrature
     t0 = time.perf_counter()
     rows_ours = chain.all_rows()
     ours_rows = time.perf_counter() - t0
     subset = chain.centers[:: max(1, grid // 200)]
     t0 = time.perf_counter()
     for q in subset:
-        chain.rows(np.array([q]))
+        rows_fn(np.array([q]))
     base = (time.perf_counter() - t0) * grid / subset.size
     best = min(times)
     return {'label': label, 'model': model, 'alpha': alpha, 'phi_bar': phi_bar,
-            'sigma': sigma, 'grid': grid, 'nnz': int(rows_ours.forward.nnz),
-            'mfpt': result[-1].mfpt, 'seconds_min': best,
-            'seconds_median': statistics.median(times),
+            'sigma': sigma, 'grid': grid, 'method': method,
+            'bins': bins if method != 'exact' else None, 'solver': solver,
+            'nnz': int(rows_ours.forward.nnz), 'mfpt': result[-1].mfpt,
+            'seconds_min': best, 'seconds_median': statistics.median(times),
             'baseline_build_seconds_scaled': base, 'ratio_build': base / ours_rows,
             'target_s': target, 'met': None if target is None else best <= target}
 
@@ -160,13 +165,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     model, alpha, phi_bar, sigma = TEST_POINT
     chains = []
     for grid in ((1000, 2000) if args.quick else (1000, 2000, 4000)):
-        chains.append(bench_chain('test point', model, alpha, phi_bar, sigma, grid,
+        chains.append(bench_chain('exact, LU', model, alpha, phi_bar, sigma, grid,
                                   repeats if grid <= 2000 else 1, None))
-    chains.append(bench_chain('10^4 narrow kernel*', 'nonlinear', 0.1, 2.5e-4, 6e-5,
-                              10_000, repeats, 1.0))
+    for bins in (32, 64):
+        chains.append(bench_chain(f'quadrature {bins}, GMRES', model, alpha, phi_bar, sigma,
+                                  10_000, repeats, 1.0, 'quadrature', bins, 'iterative'))
     if not args.quick:
-        chains.append(bench_chain('10^4, wide kernel', 'nonlinear', 0.2, 0.0779, 0.04,
-                                  10_000, 1, 1.0))
+        wide = ('nonlinear', 0.2, 0.0779, 0.04)
+        chains.append(bench_chain('exact, LU', *wide, 10_000, 1, None))
+        chains.append(bench_chain('quadrature 64, GMRES', *wide, 10_000, repeats, 1.0,
+                                  'quadrature', 64, 'iterative'))
     report['chain'] = chains
     report['monte_carlo'] = bench_monte_carlo(20_000 if not args.quick else 5000,
                                               20 if not args.quick else 5, repeats)
@@ -183,7 +191,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     print('chain build + solve (exact CDF rows, LU, QSD, MFPT):')
     for c in chains:
         flag = '' if c['met'] is None else ('  met' if c['met'] else '  MISSED (target 1 s)')
-        print(f'  {c["label"]:20s} alpha={c["alpha"]:<4g} phi_bar={c["phi_bar"]:<7g} '
+        print(f'  {c["label"]:21s} alpha={c["alpha"]:<4g} phi_bar={c["phi_bar"]:<7g} '
               f'sigma={c["sigma"]:<6g} N={c["grid"]:<6d} nnz={c["nnz"]:<9d} '
               f'MFPT={c["mfpt"]:.4g}  {c["seconds_min"]:.3f} s (median '
               f'{c["seconds_median"]:.3f}); rows {c["ratio_build"]:.0f}x the per-state '
@@ -195,7 +203,6 @@ def main(argv: Optional[List[str]] = None) -> int:
           f'({mc["step_loop_stances_per_s"]:.3g}/s), {mc["ratio_simulate"]:.0f}x simulate() '
           f'per trial ({mc["simulate_stances_per_s"]:.3g}/s)'
           + ('' if mc['met'] else '  MISSED (target 1e6/s)'))
-    print('  * MFPT unresolved (> 1e15, ChainResult.resolved): a linear-algebra timing only')
     print(f'targets met: {report["targets_met"]}')
     return 0
 
