@@ -306,6 +306,9 @@ def test_cli_json_matches_core(capsys):
     assert out['chain']['mfpt'] == pytest.approx(ref.mfpt, rel=1e-12)
     assert out['chain']['lambda_2'] == pytest.approx(ref.lambda_2, rel=1e-12)
     assert set(out['chain']['fall_fractions']) == set(ter.FALL_MODES)
+    prof = out['chain']['profile']
+    k = int(np.argmin(np.abs(ref.chain.centers - prof['q'][10])))
+    assert prof['mfpt'][10] == pytest.approx(ref.mfpt_of_q[k], rel=1e-12)
     mc = ms.monte_carlo(0.6, 0.19, 0.08, 'nonlinear', 500, 4)
     assert out['monte_carlo']['mean'] == mc.mean
     assert out['monte_carlo']['ci95'] == list(mc.ci95)

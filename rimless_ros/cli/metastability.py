@@ -88,6 +88,14 @@ def chain_options(args: argparse.Namespace) -> Dict[str, Any]:
             'solver': 'lu' if args.grid <= LU_MAX_GRID else 'iterative'}
 
 
+def profile(result: ms.ChainResult, points: int = 21) -> Dict[str, List[float]]:
+    """MFPT(q) and the QSD density at ``points`` cell centres spread over the grid."""
+    c = result.chain
+    idx = np.unique(np.linspace(0, c.grid - 1, points).round().astype(int))
+    return {'q': c.centers[idx].tolist(), 'mfpt': result.mfpt_of_q[idx].tolist(),
+            'qsd_density': (result.qsd[idx] / c.dq).tolist()}
+
+
 def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
     """Return the JSON-ready ``chain`` object of one solved chain (see docs)."""
     c = result.chain
@@ -101,6 +109,7 @@ def chain_summary(result: ms.ChainResult) -> Dict[str, Any]:
             'fall_fractions': result.fall_fractions,
             'fall_fractions_qsd': result.fall_fractions_qsd,
             'qsd_mean_q': mean_q, 'qsd_std_q': math.sqrt(var_q),
+            'profile': profile(result),
             'nnz': result.nnz, 'seconds': result.seconds}
 
 
