@@ -39,6 +39,11 @@ Fall probabilities are exact over the whole support; forward transitions are
 kept for |phi - phi_bar| <= tail sigma (the rest, <= 2 Phi(-tail) = 2.3e-19
 for tail = 9, is dropped).
 
+For large grids ``method='quadrature'`` (:meth:`Chain.rows_quadrature`)
+replaces each forward slope piece by two moment-matched nodes (~4 (bins + 10)
+nonzeros per row instead of the whole kernel) and ``solve(chain,
+solver='iterative')`` uses ARPACK and GMRES instead of the sparse LU.
+
 Results.  lambda_2 = the Perron root of the transient block P_T,
 1 - lambda_2 = pi r / pi 1 with pi the quasi-stationary distribution (left
 eigenvector, by inverse iteration with the LU of I - P_T) and r the exact
