@@ -377,3 +377,17 @@ def test_quadrature_rows_and_iterative_solver():
     assert diffs[1] < diffs[0] / 8 and diffs[2] < 5e-4
     with pytest.raises(ParameterError, match='method'):
         ms.Chain(alpha, phi_bar, sigma, model, 100, method='sampled')
+
+
+def test_cli_registers_in_rimless(monkeypatch, capsys):
+    """With an EXTERNAL_COMMANDS entry, ``rimless metastability`` runs and errors exit 2."""
+    from rimless_ros.cli import main as rimless
+    monkeypatch.setitem(rimless.EXTERNAL_COMMANDS, 'metastability', (
+        'rimless_ros.cli.metastability', 'configure_parser', 'run',
+        'mean first-passage time on rough terrain'))
+    assert rimless.main(['metastability', '--alpha', '0.6', '--phi', '0.19', '--sigma', '0.08',
+                         '--grid', '100', '--trials', '0', '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['monte_carlo_skipped'] == 'trials = 0'
+    assert rimless.main(['metastability', '--alpha', '0.6', '--phi', '0.19']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('rimless metastability: error: --sigma') and err.count('\n') == 1
