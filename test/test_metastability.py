@@ -379,12 +379,10 @@ def test_quadrature_rows_and_iterative_solver():
         ms.Chain(alpha, phi_bar, sigma, model, 100, method='sampled')
 
 
-def test_cli_registers_in_rimless(monkeypatch, capsys):
-    """With an EXTERNAL_COMMANDS entry, ``rimless metastability`` runs and errors exit 2."""
+def test_cli_registers_in_rimless(capsys):
+    """``rimless metastability`` is registered, runs, and bad input exits 2 with one line."""
     from rimless_ros.cli import main as rimless
-    monkeypatch.setitem(rimless.EXTERNAL_COMMANDS, 'metastability', (
-        'rimless_ros.cli.metastability', 'configure_parser', 'run',
-        'mean first-passage time on rough terrain'))
+    assert rimless.EXTERNAL_COMMANDS['metastability'][0] == 'rimless_ros.cli.metastability'
     assert rimless.main(['metastability', '--alpha', '0.6', '--phi', '0.19', '--sigma', '0.08',
                          '--grid', '100', '--trials', '0', '--json']) == 0
     assert json.loads(capsys.readouterr().out)['monte_carlo_skipped'] == 'trials = 0'

@@ -226,6 +226,8 @@ EXTERNAL_COMMANDS = {
                'record the simulator topics to a rosbag2 (MCAP) bag'),
     'replay': ('rimless_ros.cli.replay',
                'analyze a recorded bag offline into a Rerun recording'),
+    'metastability': ('rimless_ros.cli.metastability',
+                      'mean first-passage time on rough terrain (Markov chain + Monte Carlo)'),
 }
 
 

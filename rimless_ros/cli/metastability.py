@@ -29,11 +29,13 @@ import sys
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
-from rimless_ros.cli.main import _fmt, _Parser, _progress, finite_float, format_table
-from rimless_ros.cli.main import json_ready, non_negative_int, positive_int, print_json
-from rimless_ros.cli.main import UsageError
+from rimless_ros.cli.args import finite_float, format_table, format_value as _fmt
+from rimless_ros.cli.args import non_negative_int, Parser, positive_int, print_json
+from rimless_ros.cli.args import report_errors, UsageError
+from rimless_ros.cli.progress import progress_bar
 from rimless_ros.core import metastability as ms
 from rimless_ros.core.params import MODELS, ParameterError
+from rimless_ros.core.reporting import json_ready
 
 MC_BUDGET = 2e8
 """Largest expected Monte Carlo work (trials x chain MFPT, stances) run by default."""
@@ -196,22 +198,24 @@ def run_sweep(args: argparse.Namespace) -> Dict[str, Any]:
     sigma = np.geomspace(args.sigma_min, args.sigma_max, args.sigma_n)
     phi = np.linspace(phi_lo, phi_hi, args.phi_n) if args.phi_n > 1 else np.array([args.phi])
     maps = {key: np.full((phi.size, sigma.size), np.nan) for key in SWEEP_FIELDS}
-    for i, phi_bar in enumerate(phi):
-        for j, s in enumerate(sigma):
-            try:
-                res = ms.solve_with_error(args.alpha, float(phi_bar), float(s), args.model,
-                                          args.grid, **chain_options(args))
-            except ParameterError:
-                if phi.size == 1:
-                    raise
-                continue    # phi_bar outside the forming condition: NaN cells
-            values = {'mfpt': res.mfpt, 'mfpt_error': res.errors['mfpt'],
-                      'mfpt_lambda2': res.mfpt_lambda2, 'lambda_2': res.lambda_2,
-                      **res.fall_fractions}
-            for key in SWEEP_FIELDS:
-                maps[key][i, j] = values[key]
-        if not args.quiet:
-            _progress(i + 1, phi.size)
+    bar = progress_bar('metastability sweep', total=int(phi.size * sigma.size), unit='cell',
+                       enabled=not args.quiet)
+    with bar:
+        for i, phi_bar in enumerate(phi):
+            for j, s in enumerate(sigma):
+                bar.update(1)
+                try:
+                    res = ms.solve_with_error(args.alpha, float(phi_bar), float(s), args.model,
+                                              args.grid, **chain_options(args))
+                except ParameterError:
+                    if phi.size == 1:
+                        raise
+                    continue    # phi_bar outside the forming condition: NaN cells
+                values = {'mfpt': res.mfpt, 'mfpt_error': res.errors['mfpt'],
+                          'mfpt_lambda2': res.mfpt_lambda2, 'lambda_2': res.lambda_2,
+                          **res.fall_fractions}
+                for key in SWEEP_FIELDS:
+                    maps[key][i, j] = values[key]
     finite = maps['mfpt'][np.isfinite(maps['mfpt'])]
     summary = {'out': out, 'alpha': args.alpha, 'model': args.model, 'grid': args.grid,
                'phi_n': int(phi.size), 'sigma_n': int(sigma.size),
@@ -258,17 +262,10 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Stand-alone entry point (same one-line errors and exit status 2 as ``rimless``)."""
-    parser = _Parser(prog='rimless metastability', description=__doc__.split('\n')[1])
+    parser = Parser(prog='rimless metastability', description=__doc__.split('\n')[1])
     configure_parser(parser)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except (ParameterError, UsageError) as exc:
-        sys.stderr.write(f'rimless metastability: error: {exc}\n')
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write('rimless metastability: interrupted\n')
-        return 130
+    return report_errors('metastability', lambda: run(args))
 
 
 if __name__ == '__main__':
