@@ -60,8 +60,7 @@ def raw_publisher(duration):
     from sensor_msgs.msg import JointState
     rclpy.init()
     node = rclpy.create_node('raw_pub')
-    from rimless_ros.ros.simulator_node import qos_profiles
-    pub = node.create_publisher(JointState, '/raw_joint_states', qos_profiles()['joint_states'])
+    pub = node.create_publisher(JointState, '/raw_joint_states', topics.JOINT_STATES.qos())
     deadline = time.monotonic() + TIMEOUT
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -109,8 +108,7 @@ def reference_publisher(duration):
     from sensor_msgs.msg import JointState
     rclpy.init()
     node = rclpy.create_node('rimless_bench_reference')
-    from rimless_ros.ros.simulator_node import qos_profiles
-    pub = node.create_publisher(JointState, REFERENCE_TOPIC, qos_profiles()['joint_states'])
+    pub = node.create_publisher(JointState, REFERENCE_TOPIC, topics.JOINT_STATES.qos())
 
     def tick():
         pub.publish(wire.build_joint_state(time.monotonic(), 0.1, 0.2, 0.3))
@@ -199,11 +197,11 @@ def measure_pipeline_max(b, duration, burst):
             for s in msg.status:
                 if s.name == COUNTERS:
                     got['counters'].append({kv.key: kv.value for kv in s.values})
-        sub = b.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name, on_diag, 10)
-        from rimless_ros.ros.simulator_node import qos_profiles
+        sub = b.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name, on_diag,
+                                         topics.DIAGNOSTICS.qos())
         st = b.node.create_subscription(DiagnosticStatus, topics.STATUS.name,
                                         lambda m: got.__setitem__('status', wire.parse_status(m)),
-                                        qos_profiles()['status'])
+                                        topics.STATUS.qos())
         b.spin_until(lambda: got['counters'] and st.get_publisher_count() >= 1
                      and b.node.count_subscribers(topics.JOINT_STATES.name) >= 1,
                      TIMEOUT, 'pipeline')

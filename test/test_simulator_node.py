@@ -24,11 +24,6 @@ TIMEOUT = 20.0
 ROUND_OFF = 1e-12
 
 
-def _qos():
-    from rimless_ros.ros.simulator_node import qos_profiles
-    return qos_profiles()
-
-
 class Listener:
     """Subscribe to the simulator's topics and keep what arrives."""
 
@@ -36,7 +31,6 @@ class Listener:
         from diagnostic_msgs.msg import DiagnosticStatus
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
-        qos = _qos()
         self.t = t
         self.impacts = []
         self.joint_states = []
@@ -46,16 +40,16 @@ class Listener:
         self.subs = [
             n.create_subscription(JointState, topics.IMPACT.name,
                                   lambda m: self.impacts.append(wire.parse_impact(m)),
-                                  qos['impact']),
+                                  topics.IMPACT.qos()),
             n.create_subscription(JointState, topics.JOINT_STATES.name,
                                   lambda m: self.joint_states.append(wire.parse_joint_state(m)),
-                                  qos['joint_states']),
+                                  topics.JOINT_STATES.qos()),
             n.create_subscription(Clock, topics.CLOCK.name,
                                   lambda m: self.clock.append(wire.stamp_to_seconds(m.clock)),
-                                  qos['clock']),
+                                  topics.CLOCK.qos()),
             n.create_subscription(DiagnosticStatus, topics.STATUS.name,
                                   lambda m: self.status.append(wire.parse_status(m)),
-                                  qos['status']),
+                                  topics.STATUS.qos()),
         ]
 
     def wait_connected(self) -> None:

@@ -74,6 +74,10 @@ ANALYSIS_VALUES: Tuple[str, ...] = (
     'energy_linearized', 'energy_kinetic')
 """std_msgs/Float64 topics ``ANALYSIS_PREFIX + name`` of the analyzer."""
 
+ANALYSIS: Dict[str, TopicSpec] = {
+    name: TopicSpec(ANALYSIS_PREFIX + name, MSG_FLOAT64, depth=10) for name in ANALYSIS_VALUES}
+"""Value name -> spec of the analyzer's Float64 outputs (reliable, keep_last 10)."""
+
 ANALYSIS_SUMMARY = TopicSpec(ANALYSIS_PREFIX + 'summary', MSG_DIAGNOSTIC_STATUS, depth=10)
 """The analyzer's summary (theory next to the estimates)."""
 
