@@ -48,20 +48,19 @@ class Harness:
 
     def __init__(self):
         from diagnostic_msgs.msg import DiagnosticStatus
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
         self.tn = ros_helpers.TestNode('analyzer_test')
         node = self.tn.node
-        latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.impact_pub = node.create_publisher(JointState, topics.IMPACT.name, latched)
-        self.status_pub = node.create_publisher(DiagnosticStatus, topics.STATUS.name, status_qos)
-        self.joint_pub = node.create_publisher(JointState, topics.JOINT_STATES.name, 10)
-        self.clock_pub = node.create_publisher(Clock, topics.CLOCK.name, 10)
+        self.impact_pub = node.create_publisher(JointState, topics.IMPACT.name,
+                                                topics.IMPACT.qos())
+        self.status_pub = node.create_publisher(DiagnosticStatus, topics.STATUS.name,
+                                                topics.STATUS.qos())
+        self.joint_pub = node.create_publisher(JointState, topics.JOINT_STATES.name,
+                                               topics.JOINT_STATES.qos())
+        self.clock_pub = node.create_publisher(Clock, topics.CLOCK.name, topics.CLOCK.qos())
         self.Clock = Clock
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.values = {}

@@ -18,20 +18,22 @@ depth 1000: a late or restarted analyzer gets the recent impacts) and
 * ``summary`` (diagnostic_msgs/DiagnosticStatus, per impact): measured values
   next to the closed forms, key by key; ``/diagnostics`` at 1 Hz (wall time).
 
-Joint states.  The ``/joint_states`` callback only appends (t, theta,
-wheel_rotation, theta_dot) to a buffer, and takes every sample already queued
-behind it in the same call (rclpy's executor costs a whole wait-set cycle
-per message).  The buffer goes through the pipeline in one vectorized batch
-(energies, Rerun log) every :data:`FLUSH_PERIOD` s of wall time, when it
-holds :data:`MAX_BATCH` samples, before every status, reset and at shutdown;
-an impact first flushes the samples at t <= its time, and the later ones stay
+Joint states.  ``/joint_states`` is taken by a :class:`JointStateReceiver`
+(a node with that one subscription, spun in a thread of its own: rclpy's
+executor costs a wait-set cycle over all of a node's entities per message);
+its callback only appends (t, theta, wheel_rotation, theta_dot) to a
+:class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock.
+The buffer goes through the pipeline in one vectorized batch (energies, Rerun
+log) every :data:`FLUSH_PERIOD` s of wall time, when it holds
+:data:`MAX_BATCH` samples, before every status, reset and at shutdown; an
+impact first flushes the samples at t <= its time, and the later ones stay
 buffered until after it.  So every sample is analysed (and drawn) with the
 stance it belongs to whatever the arrival order across topics, and the
 results equal those of per-message processing in publish order, i.e. of the
 bag replay (the pipeline looks parameters up by sample time).  Every
-well-formed received sample enters
-the analysis and the Rerun log; only the two energy plot topics are
-decimated.  Impacts stay per message (lossless, in order).
+well-formed received sample enters the analysis and the Rerun log; only the
+two energy plot topics are decimated.  Impacts stay per message (lossless,
+in order).
 
 Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
 ``rerun_path``, ``rerun_url``, ``noise_floor`` (relative),
@@ -41,7 +43,8 @@ Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
 non-finite values or not the documented layout), energy messages).
 Services: ``~/reset`` (std_srvs/Trigger) clears the analysis; ``~/summary``
 (std_srvs/Trigger) returns the segment summaries as JSON in ``message``.
-``use_sim_time`` defaults to true (the node runs on ``/clock``).
+``use_sim_time`` defaults to true in :func:`main` (the node runs on ``/clock``;
+see :data:`SIM_TIME_DEFAULT`).
 """
 
 from __future__ import annotations
@@ -49,16 +52,27 @@ from __future__ import annotations
 import json
 import math
 import sys
+import threading
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-import numpy as np
-
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import (ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor)
+from rclpy.node import Node
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
+from rimless_ros.ros.joint_state_buffer import JointStateBuffer
 from rimless_ros.ros.parameters import ParamSpec
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 NODE_NAME = 'analyzer'
 STANCE, WHEEL = rm.JOINT_NAMES
@@ -158,16 +172,328 @@ def make_sink(mode: str, path: str, url: str, warn: Any) -> Any:
         return None
 
 
+class JointStateReceiver:
+    """
+    The analyzer's ``/joint_states`` subscription, in a node and executor of its own.
+
+    rclpy's executor pays a whole wait-set cycle per message, in Python, over
+    every entity of its nodes (the analyzer has about twenty: parameter
+    services, timers, services, subscriptions).  This node has the one
+    subscription (no parameter services, no rosout, no /clock), so a message
+    costs a fraction of that; its executor spins in a daemon thread and hands
+    each message to ``callback`` there.  The topic is resolved by the owner
+    (its remappings apply); the node is named ``<owner>_joint_states``.
+    """
+
+    def __init__(self, owner: Node, callback: Any) -> None:
+        """Create the node and the subscription; start the receiver thread."""
+        self._context = owner.context
+        self.node = Node(f'{owner.get_name()}_joint_states', namespace=owner.get_namespace(),
+                         context=self._context, use_global_arguments=False,
+                         start_parameter_services=False, enable_rosout=False)
+        self.node.create_subscription(
+            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback,
+            topics.JOINT_STATES.qos())
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
+                                        daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass
+        except Exception:  # noqa: B902
+            if self._context.ok():  # else: the requested shutdown (see main)
+                raise
+
+    def close(self) -> None:
+        """Stop the thread (at most 5 s) and destroy the node."""
+        self._executor.shutdown(timeout_sec=5.0)
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+
+
+class AnalyzerNode(Node):
+    """The ``analyzer`` node; see the module docstring."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        """
+        Declare parameters, open the sink, create the ROS interfaces.
+
+        Raises :class:`StartupError` (one-line message) for a bad start-up value.
+        """
+        super().__init__(node_name, **kwargs)
+        self._declare()
+        self._pipeline = AnalysisPipeline(
+            sink=make_sink(self._rerun, self._rerun_path, self._rerun_url,
+                           self.get_logger().warning),
+            abs_floor=self._abs_floor, rel_floor=self._rel_floor, log=self._log)
+        self._buffer = JointStateBuffer()  # received, not yet analysed /joint_states samples
+        self._buffer_lock = threading.Lock()  # appended by the receiver thread
+        self._malformed_impacts = 0  # /rimless/impact messages not of the documented layout
+        self._analysed = 0  # /joint_states samples that entered the analysis (parameters known)
+        self._energy_published = 0  # energy_kinetic messages published
+        self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
+        self._energy_due = 0.0  # time.monotonic() of the next allowed energy message
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._pubs = {name: self.create_publisher(Float64, spec.name, spec.qos())
+                      for name, spec in topics.ANALYSIS.items()}
+        self._summary_pub = self.create_publisher(
+            DiagnosticStatus, topics.ANALYSIS_SUMMARY.name, topics.ANALYSIS_SUMMARY.qos())
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                               topics.DIAGNOSTICS.qos())
+        # A flush as soon as MAX_BATCH samples are buffered, run by this node's executor.
+        self._flush_guard = self.create_guard_condition(self._flush)
+        self._receiver = JointStateReceiver(self, self._on_joint_state)
+        self.create_subscription(JointState, topics.IMPACT.name, self._on_impact,
+                                 topics.IMPACT.qos())
+        self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
+                                 topics.STATUS.qos())
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/summary', self._on_summary)
+        # Diagnostics and the batch flush on wall time: they must keep
+        # coming when /clock stops.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(FLUSH_PERIOD, self._on_flush_timer, clock=steady)
+        self._last_summary: Optional[DiagnosticStatus] = None
+        self.get_logger().info(
+            f'analyzer ready: rerun={self._rerun}, noise floor max('
+            f'{self._abs_floor!r} rad/s, {self._rel_floor!r} * theta_dot_eq)')
+
+    # -- parameters ---------------------------------------------------
+
+    def _declare(self) -> None:
+        values = {}
+        for spec in PARAMETERS:
+            desc = spec.descriptor()
+            desc.read_only = spec.takes_effect == 'start-up'
+            if desc.read_only:
+                desc.description += '; read-only'
+            try:
+                values[spec.name] = self.declare_parameter(
+                    spec.name, spec.default, desc).value
+            except (InvalidParameterValueException,
+                    InvalidParameterTypeException) as exc:
+                raise StartupError(_one_line(exc)) from None
+        if values['rerun'] not in RERUN_MODES:
+            raise StartupError(f"rerun must be one of {' | '.join(RERUN_MODES)}, "
+                               f"got {values['rerun']!r}")
+        if values['rerun'] == 'file' and not values['rerun_path']:
+            raise StartupError("rerun_path must be a non-empty path when rerun is 'file'")
+        self._rerun = values['rerun']
+        self._rerun_path = values['rerun_path']
+        self._rerun_url = values['rerun_url']
+        self._rel_floor = float(values['noise_floor'])
+        self._abs_floor = float(values['abs_noise_floor'])
+        self._energy_rate = float(values['energy_publish_rate'])
+
+    def _on_set_parameters(self, params: List[Any]) -> Any:
+        # The descriptor ranges are already enforced by rclpy; the floors
+        # apply from the next impact on (no re-analysis of the past).
+        rel, abs_ = self._rel_floor, self._abs_floor
+        rate = self._energy_rate
+        for p in params:
+            if p.name == 'noise_floor':
+                rel = float(p.value)
+            elif p.name == 'abs_noise_floor':
+                abs_ = float(p.value)
+            elif p.name == 'energy_publish_rate':
+                rate = float(p.value)
+        if not (math.isfinite(rel) and REL_FLOOR_RANGE[0] <= rel <= REL_FLOOR_RANGE[1]):
+            return SetParametersResult(
+                successful=False, reason=f'noise_floor must be in [0, 1e-3], got {rel!r}')
+        if not (math.isfinite(abs_) and ABS_FLOOR_RANGE[0] <= abs_ <= ABS_FLOOR_RANGE[1]):
+            return SetParametersResult(
+                successful=False,
+                reason=f'abs_noise_floor must be in (0, 1] rad/s, got {abs_!r}')
+        if not (math.isfinite(rate)
+                and ENERGY_RATE_RANGE[0] <= rate <= ENERGY_RATE_RANGE[1]):
+            return SetParametersResult(
+                successful=False, reason=f'energy_publish_rate must be in '
+                f'[0, {ENERGY_RATE_RANGE[1]:g}] Hz (0 = every sample), got {rate!r}')
+        self._rel_floor, self._abs_floor = rel, abs_
+        self._energy_rate = rate
+        self._energy_due = 0.0
+        self._pipeline.analyzer.rel_floor = rel
+        self._pipeline.analyzer.abs_floor = abs_
+        return SetParametersResult(successful=True)
+
+    # -- callbacks ----------------------------------------------------
+
+    def _log(self, level: str, text: str) -> None:
+        logger = self.get_logger()
+        {'INFO': logger.info, 'WARN': logger.warning}.get(level, logger.error)(text)
+
+    def _publish(self, name: str, value: Optional[float]) -> None:
+        if value is not None and math.isfinite(value):
+            self._pubs[name].publish(Float64(data=float(value)))
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        """Buffer the sample (receiver thread); the batch is analysed at the next flush."""
+        with self._buffer_lock:
+            self._buffer.append(msg)
+            full = len(self._buffer) >= MAX_BATCH
+        if full:
+            self._flush_guard.trigger()
+
+    def _flush(self, publish: bool = True, until: Optional[float] = None) -> None:
+        """
+        Run the buffered samples through the pipeline in one batch.
+
+        ``until`` [s sim time]: only the samples at t <= until (the ones of
+        the stance an arriving impact ends); later ones stay buffered.
+        Publishes every sample's energies when energy_publish_rate is 0
+        (and ``publish``); otherwise keeps the latest for the flush timer.
+        """
+        with self._buffer_lock:
+            batch = self._buffer.take(until)
+        if batch is None:
+            return
+        out = self._pipeline.on_joint_state(batch.t, batch.theta, batch.wheel, batch.theta_dot)
+        if out is None:
+            return  # no parameters known yet (no impact, no status)
+        self._analysed += len(batch)
+        e_lin, kin = out['energy_linearized'], out['kinetic']
+        if not publish:
+            return
+        if self._energy_rate == 0.0:
+            for e, k in zip(e_lin.tolist(), kin.tolist()):
+                self._publish_energy_pair(e, k)
+        else:
+            self._latest = (float(e_lin[-1]), float(kin[-1]))
+
+    def _publish_energy_pair(self, e_lin: float, kinetic: float) -> None:
+        self._publish('energy_linearized', e_lin)
+        self._publish('energy_kinetic', kinetic)
+        self._energy_published += 1
+
+    def _on_flush_timer(self) -> None:
+        """Flush the batch; publish the latest energies if one is due (wall-time rate)."""
+        self._flush()
+        if self._latest is None or self._energy_rate == 0.0:
+            return
+        now = time.monotonic()
+        if now >= self._energy_due:
+            self._publish_energy_pair(*self._latest)
+            self._latest = None
+            # No catch-up burst after a quiet spell: the next one is due a period later.
+            self._energy_due = max(self._energy_due + 1.0 / self._energy_rate, now)
+
+    def _on_impact(self, msg: Any) -> None:
+        try:
+            record = rm.parse_impact(msg)
+        except rm.MessageFormatError as exc:
+            self._malformed_impacts += 1
+            self.get_logger().warning(f'ignoring a malformed {topics.IMPACT.name}: {exc}',
+                                      throttle_duration_sec=5.0)
+            return
+        # The samples of the stance this impact ends first, the later ones
+        # after it: each is analysed and drawn with its own stance, whatever
+        # the arrival order across the two topics.
+        self._flush(until=record.impact.time)
+        result = self._pipeline.on_impact(record)
+        if result is None:
+            return
+        for text in result.events:
+            self.get_logger().info(text)
+        self._publish('step_period', result.period)
+        self._publish('step_error_minus', result.step_error_minus)
+        self._publish('step_error_plus', result.step_error_plus)
+        self._publish('r_bar', _first(result.r_bar_est, result.r_bar_secant))
+        self._publish('q_bar', _first(result.q_bar_est, result.q_bar_secant))
+        self._publish('eigenvalue', _first(result.eigenvalue_est,
+                                           result.eigenvalue_secant))
+        status = DiagnosticStatus()
+        status.level = DiagnosticStatus.OK if result.direction == 'forward' and (
+            result.theta_dot_minus_eq is not None) else DiagnosticStatus.WARN
+        status.name = 'rimless analyzer'
+        status.hardware_id = 'rimless_ros'
+        eigenvalue = _first(result.eigenvalue_est, result.eigenvalue_secant)
+        status.message = (
+            f'step {result.step} (segment {result.segment}): '
+            f'theta_dot^- {result.theta_dot_minus:.6g} rad/s '
+            f'(eq {rm.kv_text(result.theta_dot_minus_eq)}), '
+            f'eigenvalue {rm.kv_text(eigenvalue)} '
+            f'(theory {rm.kv_text(result.eigenvalue_theory)})')
+        status.values = [KeyValue(key=k, value=v) for k, v in summary_values(
+            result, self._rel_floor, self._abs_floor)]
+        self._summary_pub.publish(status)
+        self._last_summary = status
+
+    def _on_status(self, msg: Any) -> None:
+        self._flush()
+        self._pipeline.on_status(rm.parse_status(msg))
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        self._flush()
+        self._latest = None
+        n = self._pipeline.impacts
+        segments = self._pipeline.analyzer.segments
+        self._pipeline.reset()
+        self._last_summary = None
+        response.success = True
+        response.message = f'analysis cleared ({n} impacts, {segments} segments)'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_summary(self, request: Any, response: Any) -> Any:
+        response.success = True
+        response.message = json.dumps(self._pipeline.summaries())
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        if self._last_summary is not None:
+            array.status = [self._last_summary]
+        else:
+            idle = DiagnosticStatus(level=DiagnosticStatus.WARN, name='rimless analyzer',
+                                    message='no impact analysed yet',
+                                    hardware_id='rimless_ros')
+            array.status = [idle]
+        counters = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                    name='rimless analyzer joint states',
+                                    message=f'{self._analysed} samples analysed',
+                                    hardware_id='rimless_ros')
+        counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('received', self._buffer.received), ('analysed', self._analysed),
+            ('buffered', len(self._buffer)),
+            ('malformed', self._buffer.malformed + self._malformed_impacts),
+            ('energy_messages', self._energy_published),
+            ('energy_publish_rate', repr(self._energy_rate)))]
+        array.status.append(counters)
+        self._diag_pub.publish(array)
+
+    def close(self) -> None:
+        """Stop the receiver, analyse the buffered samples, close the sink (at shutdown)."""
+        try:
+            self._receiver.close()
+            self._flush(publish=False)  # the context may be shut down already
+        finally:
+            self._pipeline.close()
+
+
+def _one_line(exc: Exception) -> str:
+    return ' '.join(str(exc).split())
+
+
+SIM_TIME_DEFAULT = ('--ros-args', '-p', 'use_sim_time:=true', '--')
+"""ROS arguments put before the command line's: the node runs on /clock unless a later
+``-p use_sim_time:=...`` or ``--params-file`` says otherwise (rcl: the last value wins)."""
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Run the analyzer node until SIGINT/SIGTERM; return the exit status (0, or 2)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv[:1] + list(SIM_TIME_DEFAULT) + argv[1:])
     node = None
     status = 0
     try:
-        node = _create_node()
+        node = AnalyzerNode()
         rclpy.spin(node)
     except StartupError as exc:
         print(f'rimless_analyzer: {exc}', file=sys.stderr)
@@ -175,9 +501,9 @@ def main(args: Optional[List[str]] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: B902
-        # A signal shuts the context down asynchronously; a callback taking or
-        # publishing at that moment fails ("context is invalid").  That is the
-        # requested shutdown, not an error.
+        # A signal shuts the context down asynchronously; a callback publishing
+        # at that moment fails ("context is invalid").  That is the requested
+        # shutdown, not an error.
         if rclpy.ok():
             raise
     finally:
@@ -186,348 +512,6 @@ def main(args: Optional[List[str]] = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
-
-
-def _create_node() -> Any:
-    """Create the node (the class is built here so that importing needs no rclpy)."""
-    return _node_class()()
-
-
-def _node_class() -> type:
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rcl_interfaces.msg import SetParametersResult
-    from rclpy.clock import Clock, ClockType
-    from rclpy.exceptions import (InvalidParameterTypeException,
-                                  InvalidParameterValueException)
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
-    from std_srvs.srv import Trigger
-
-    class AnalyzerNode(Node):
-        """The ``analyzer`` node; see the module docstring."""
-
-        def __init__(self) -> None:
-            """Declare parameters, open the sink, create the ROS interfaces."""
-            super().__init__(NODE_NAME)
-            # use_sim_time defaults to true unless given (-p / --params-file).
-            if 'use_sim_time' not in getattr(self, '_parameter_overrides', {}):
-                self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-            self._declare()
-            self._pipeline = AnalysisPipeline(
-                sink=make_sink(self._rerun, self._rerun_path, self._rerun_url,
-                               self.get_logger().warning),
-                abs_floor=self._abs_floor, rel_floor=self._rel_floor, log=self._log)
-            self._clear_buffer()
-            self._received = 0  # /joint_states samples received (this process)
-            self._malformed = 0  # messages ignored: not finite, or not the documented layout
-            self._analysed = 0  # ... that entered the analysis (parameters known)
-            self._energy_published = 0  # energy_kinetic messages published
-            self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
-            self._energy_due = 0.0  # time.monotonic() of the next allowed energy message
-            self.add_on_set_parameters_callback(self._on_set_parameters)
-            topic = topics.ANALYSIS_PREFIX
-            self._pubs = {name: self.create_publisher(Float64, topic + name, 10)
-                          for name in ('r_bar', 'q_bar', 'eigenvalue', 'step_period',
-                                       'step_error_minus', 'step_error_plus',
-                                       'energy_linearized', 'energy_kinetic')}
-            self._summary_pub = self.create_publisher(DiagnosticStatus, topic + 'summary', 10)
-            self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name, 10)
-            latched = {'reliability': ReliabilityPolicy.RELIABLE,
-                       'durability': DurabilityPolicy.TRANSIENT_LOCAL}
-            self._js_sub = self.create_subscription(
-                JointState, topics.JOINT_STATES.name, self._on_joint_state,
-                topics.JOINT_STATES.qos())
-            self.create_subscription(JointState, topics.IMPACT.name, self._on_impact,
-                                     QoSProfile(depth=1000, **latched))
-            self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
-                                     QoSProfile(depth=1, **latched))
-            self.create_service(Trigger, '~/reset', self._on_reset)
-            self.create_service(Trigger, '~/summary', self._on_summary)
-            # Diagnostics and the batch flush on wall time: they must keep
-            # coming when /clock stops.
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-            self.create_timer(FLUSH_PERIOD, self._on_flush_timer, clock=steady)
-            self._last_summary: Optional[Any] = None
-            self.get_logger().info(
-                f'analyzer ready: rerun={self._rerun}, noise floor max('
-                f'{self._abs_floor!r} rad/s, {self._rel_floor!r} * theta_dot_eq)')
-
-        # -- parameters ---------------------------------------------------
-
-        def _declare(self) -> None:
-            values = {}
-            for spec in PARAMETERS:
-                desc = spec.descriptor()
-                desc.read_only = spec.takes_effect == 'start-up'
-                if desc.read_only:
-                    desc.description += '; read-only'
-                try:
-                    values[spec.name] = self.declare_parameter(
-                        spec.name, spec.default, desc).value
-                except (InvalidParameterValueException,
-                        InvalidParameterTypeException) as exc:
-                    raise StartupError(_one_line(exc)) from None
-            if values['rerun'] not in RERUN_MODES:
-                raise StartupError(f"rerun must be one of {' | '.join(RERUN_MODES)}, "
-                                   f"got {values['rerun']!r}")
-            if values['rerun'] == 'file' and not values['rerun_path']:
-                raise StartupError("rerun_path must be a non-empty path when rerun is 'file'")
-            self._rerun = values['rerun']
-            self._rerun_path = values['rerun_path']
-            self._rerun_url = values['rerun_url']
-            self._rel_floor = float(values['noise_floor'])
-            self._abs_floor = float(values['abs_noise_floor'])
-            self._energy_rate = float(values['energy_publish_rate'])
-
-        def _on_set_parameters(self, params: List[Any]) -> Any:
-            # The descriptor ranges are already enforced by rclpy; the floors
-            # apply from the next impact on (no re-analysis of the past).
-            rel, abs_ = self._rel_floor, self._abs_floor
-            rate = self._energy_rate
-            for p in params:
-                if p.name == 'noise_floor':
-                    rel = float(p.value)
-                elif p.name == 'abs_noise_floor':
-                    abs_ = float(p.value)
-                elif p.name == 'energy_publish_rate':
-                    rate = float(p.value)
-            if not (math.isfinite(rel) and REL_FLOOR_RANGE[0] <= rel <= REL_FLOOR_RANGE[1]):
-                return SetParametersResult(
-                    successful=False, reason=f'noise_floor must be in [0, 1e-3], got {rel!r}')
-            if not (math.isfinite(abs_) and ABS_FLOOR_RANGE[0] <= abs_ <= ABS_FLOOR_RANGE[1]):
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'abs_noise_floor must be in (0, 1] rad/s, got {abs_!r}')
-            if not (math.isfinite(rate)
-                    and ENERGY_RATE_RANGE[0] <= rate <= ENERGY_RATE_RANGE[1]):
-                return SetParametersResult(
-                    successful=False, reason=f'energy_publish_rate must be in '
-                    f'[0, {ENERGY_RATE_RANGE[1]:g}] Hz (0 = every sample), got {rate!r}')
-            self._rel_floor, self._abs_floor = rel, abs_
-            self._energy_rate = rate
-            self._energy_due = 0.0
-            self._pipeline.analyzer.rel_floor = rel
-            self._pipeline.analyzer.abs_floor = abs_
-            return SetParametersResult(successful=True)
-
-        # -- callbacks ----------------------------------------------------
-
-        def _log(self, level: str, text: str) -> None:
-            logger = self.get_logger()
-            {'INFO': logger.info, 'WARN': logger.warning}.get(level, logger.error)(text)
-
-        def _publish(self, name: str, value: Optional[float]) -> None:
-            if value is not None and math.isfinite(value):
-                self._pubs[name].publish(Float64(data=float(value)))
-
-        def _on_joint_state(self, msg: Any) -> None:
-            """
-            Buffer this sample and every one already queued behind it.
-
-            rclpy's executor pays a whole wait-set cycle per message; taking the
-            queued samples here (Subscription.handle.take_message, what the
-            executor itself calls) costs only the take and deserialisation.
-            """
-            self._append(msg)
-            sub = self._js_sub
-            with sub.handle:
-                take = sub.handle.take_message
-                for _ in range(MAX_BATCH):
-                    info = take(sub.msg_type, sub.raw)
-                    if info is None:
-                        break
-                    self._append(info[0])
-            if len(self._buf_t) >= MAX_BATCH:
-                self._flush()
-
-        def _append(self, msg: Any) -> None:
-            """Append one /joint_states sample to the buffer (no other per-message work)."""
-            names = msg.name
-            if (len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1
-                    and len(msg.position) >= 2):
-                # The simulator's layout (ros_messages.build_joint_state): no list copies.
-                pos = msg.position
-                self._buf_t.append(rm.stamp_to_seconds(msg.header.stamp))
-                self._buf_theta.append(pos[0])
-                self._buf_wheel.append(pos[1] if names[1] == WHEEL else math.nan)
-                self._buf_theta_dot.append(msg.velocity[0])
-            else:
-                sample = rm.parse_joint_state(msg)
-                if sample is None:
-                    return
-                for buf, value in zip(self._buffers(), sample):
-                    buf.append(value)
-            self._received += 1
-
-        def _buffers(self) -> Tuple[List[float], ...]:
-            return self._buf_t, self._buf_theta, self._buf_wheel, self._buf_theta_dot
-
-        def _clear_buffer(self) -> None:
-            self._buf_t: List[float] = []
-            self._buf_theta: List[float] = []
-            self._buf_wheel: List[float] = []
-            self._buf_theta_dot: List[float] = []
-
-        def _flush(self, publish: bool = True, until: Optional[float] = None) -> None:
-            """
-            Run the buffered samples through the pipeline in one batch.
-
-            ``until`` [s sim time]: only the samples at t <= until (the ones of
-            the stance an arriving impact ends); later ones stay buffered.
-            Publishes every sample's energies when energy_publish_rate is 0
-            (and ``publish``); otherwise keeps the latest for the flush timer.
-            """
-            if not self._buf_t:
-                return
-            t, theta, wheel, theta_dot = (np.array(b, dtype=float) for b in self._buffers())
-            self._clear_buffer()
-            # A foreign publisher may send NaN/inf: such samples are counted and
-            # dropped here, in one vectorized test, not per message.
-            finite = np.isfinite(t) & np.isfinite(theta) & np.isfinite(theta_dot)
-            if not finite.all():
-                self._malformed += int((~finite).sum())
-                t, theta, wheel, theta_dot = (c[finite] for c in (t, theta, wheel, theta_dot))
-                if not t.size:
-                    return
-            if until is not None:
-                later = t > until
-                if later.any():
-                    for buf, col in zip(self._buffers(), (t, theta, wheel, theta_dot)):
-                        buf.extend(col[later].tolist())
-                    now = ~later
-                    t, theta, wheel, theta_dot = t[now], theta[now], wheel[now], theta_dot[now]
-                    if not t.size:
-                        return
-            out = self._pipeline.on_joint_state(t, theta, wheel, theta_dot)
-            if out is None:
-                return  # no parameters known yet (no impact, no status)
-            self._analysed += len(t)
-            e_lin, kin = out['energy_linearized'], out['kinetic']
-            if not publish:
-                return
-            if self._energy_rate == 0.0:
-                for e, k in zip(e_lin.tolist(), kin.tolist()):
-                    self._publish_energy_pair(e, k)
-            else:
-                self._latest = (float(e_lin[-1]), float(kin[-1]))
-
-        def _publish_energy_pair(self, e_lin: float, kinetic: float) -> None:
-            self._publish('energy_linearized', e_lin)
-            self._publish('energy_kinetic', kinetic)
-            self._energy_published += 1
-
-        def _on_flush_timer(self) -> None:
-            """Flush the batch; publish the latest energies if one is due (wall-time rate)."""
-            self._flush()
-            if self._latest is None or self._energy_rate == 0.0:
-                return
-            now = time.monotonic()
-            if now >= self._energy_due:
-                self._publish_energy_pair(*self._latest)
-                self._latest = None
-                # No catch-up burst after a quiet spell: the next one is due a period later.
-                self._energy_due = max(self._energy_due + 1.0 / self._energy_rate, now)
-
-        def _on_impact(self, msg: Any) -> None:
-            try:
-                record = rm.parse_impact(msg)
-            except rm.MessageFormatError as exc:
-                self._malformed += 1
-                self.get_logger().warning(f'ignoring a malformed {topics.IMPACT.name}: {exc}',
-                                          throttle_duration_sec=5.0)
-                return
-            # The samples of the stance this impact ends first, the later ones
-            # after it: each is analysed and drawn with its own stance, whatever
-            # the arrival order across the two topics.
-            self._flush(until=record.impact.time)
-            result = self._pipeline.on_impact(record)
-            if result is None:
-                return
-            for text in result.events:
-                self.get_logger().info(text)
-            self._publish('step_period', result.period)
-            self._publish('step_error_minus', result.step_error_minus)
-            self._publish('step_error_plus', result.step_error_plus)
-            self._publish('r_bar', _first(result.r_bar_est, result.r_bar_secant))
-            self._publish('q_bar', _first(result.q_bar_est, result.q_bar_secant))
-            self._publish('eigenvalue', _first(result.eigenvalue_est,
-                                               result.eigenvalue_secant))
-            status = DiagnosticStatus()
-            status.level = DiagnosticStatus.OK if result.direction == 'forward' and (
-                result.theta_dot_minus_eq is not None) else DiagnosticStatus.WARN
-            status.name = 'rimless analyzer'
-            status.hardware_id = 'rimless_ros'
-            eigenvalue = _first(result.eigenvalue_est, result.eigenvalue_secant)
-            status.message = (
-                f'step {result.step} (segment {result.segment}): '
-                f'theta_dot^- {result.theta_dot_minus:.6g} rad/s '
-                f'(eq {rm.kv_text(result.theta_dot_minus_eq)}), '
-                f'eigenvalue {rm.kv_text(eigenvalue)} '
-                f'(theory {rm.kv_text(result.eigenvalue_theory)})')
-            status.values = [KeyValue(key=k, value=v) for k, v in summary_values(
-                result, self._rel_floor, self._abs_floor)]
-            self._summary_pub.publish(status)
-            self._last_summary = status
-
-        def _on_status(self, msg: Any) -> None:
-            self._flush()
-            self._pipeline.on_status(rm.parse_status(msg))
-
-        def _on_reset(self, request: Any, response: Any) -> Any:
-            self._flush()
-            self._latest = None
-            n = self._pipeline.impacts
-            segments = self._pipeline.analyzer.segments
-            self._pipeline.reset()
-            self._last_summary = None
-            response.success = True
-            response.message = f'analysis cleared ({n} impacts, {segments} segments)'
-            self.get_logger().info(response.message)
-            return response
-
-        def _on_summary(self, request: Any, response: Any) -> Any:
-            response.success = True
-            response.message = json.dumps(self._pipeline.summaries())
-            return response
-
-        def _publish_diagnostics(self) -> None:
-            array = DiagnosticArray()
-            array.header.stamp = self.get_clock().now().to_msg()
-            if self._last_summary is not None:
-                array.status = [self._last_summary]
-            else:
-                idle = DiagnosticStatus(level=DiagnosticStatus.WARN, name='rimless analyzer',
-                                        message='no impact analysed yet',
-                                        hardware_id='rimless_ros')
-                array.status = [idle]
-            counters = DiagnosticStatus(level=DiagnosticStatus.OK,
-                                        name='rimless analyzer joint states',
-                                        message=f'{self._analysed} samples analysed',
-                                        hardware_id='rimless_ros')
-            counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
-                ('received', self._received), ('analysed', self._analysed),
-                ('buffered', len(self._buf_t)), ('malformed', self._malformed),
-                ('energy_messages', self._energy_published),
-                ('energy_publish_rate', repr(self._energy_rate)))]
-            array.status.append(counters)
-            self._diag_pub.publish(array)
-
-        def close(self) -> None:
-            """Analyse the buffered samples and close the sink (called at shutdown)."""
-            try:
-                self._flush(publish=False)  # the context may be shut down already
-            finally:
-                self._pipeline.close()
-
-    return AnalyzerNode
-
-
-def _one_line(exc: Exception) -> str:
-    return ' '.join(str(exc).split())
 
 
 if __name__ == '__main__':
