@@ -127,7 +127,9 @@ class SimulatorNode(Node):
         try:
             parameter = self.declare_parameter(spec.name, default, descriptor)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            raise ParameterError(str(exc)) from None  # e.g. out of the descriptor's range
+            # Out of the descriptor's range (rclpy's reason names the value, min and max).
+            rule = ros_params.describe_range(spec.name, {})
+            raise ParameterError(f'{exc}; valid: {rule}') from None
         reason = type_error(parameter)
         if reason is not None:
             raise ParameterError(reason)
