@@ -191,9 +191,14 @@ class JointStateReceiver:
         self.node = Node(f'{owner.get_name()}_joint_states', namespace=owner.get_namespace(),
                          context=self._context, use_global_arguments=False,
                          start_parameter_services=False, enable_rosout=False)
+        # The reader's history holds what arrives while this thread waits for
+        # the GIL (a flush, an impact in the owner's thread): MAX_BATCH samples,
+        # as many as the old in-callback drain took.  Depth is not matched
+        # against the publisher's, so the offered QoS (topics.py) is unchanged.
+        qos = topics.JOINT_STATES.qos()
+        qos.depth = MAX_BATCH
         self.node.create_subscription(
-            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback,
-            topics.JOINT_STATES.qos())
+            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
