@@ -13,7 +13,7 @@ The JSON keys and how bad bags are handled: ``docs/bags.md``.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import importlib
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
@@ -22,8 +22,8 @@ from rimless_ros.cli.args import print_json, UsageError, warn
 from rimless_ros.cli.bag_io import BagContents, BagError, BagReader, TOPIC_SPECS
 from rimless_ros.cli.progress import progress_bar
 from rimless_ros.core.reporting import json_ready, missing_dependency, one_line
+from rimless_ros.ros import inputs
 from rimless_ros.ros import topics
-from rimless_ros.ros import wire
 
 
 REPLAY_TOPICS = (topics.JOINT_STATES.name, topics.IMPACT.name, topics.STATUS.name)
@@ -42,7 +42,10 @@ class ReplayResult:
     impact (``ImpactAnalysis``, in order); ``segment_summaries`` is
     ``AnalysisPipeline.summaries()`` and ``final`` its last entry (the final
     estimates); ``step_gaps`` is the number of missing steps counted by the
-    pipeline's analyzer (``StepAnalyzer.total_gap``).
+    pipeline's analyzer (``StepAnalyzer.total_gap``); ``refused`` counts the
+    messages refused per :data:`rimless_ros.ros.inputs.INPUT_KEYS` key (the
+    same rules as the live analyzer), ``samples_missing`` / ``sample_gaps``
+    the joint states missing from the publish-rate grid.
     """
 
     bag: str
@@ -62,6 +65,10 @@ class ReplayResult:
     final: Dict[str, Any]
     warnings: List[str]
     topics_in_bag: Dict[str, str]
+    refused: Dict[str, int] = field(default_factory=dict)
+    samples_missing: int = 0
+    sample_gaps: int = 0
+    stances_incomplete: int = 0
     rrd: Optional[str] = None
 
     def summary(self) -> Dict[str, Any]:
@@ -76,6 +83,8 @@ class ReplayResult:
             'step_gaps': self.step_gaps, 'final': json_ready(self.final),
             'segment_summaries': json_ready(self.segment_summaries),
             'topics_in_bag': dict(self.topics_in_bag), 'warnings': list(self.warnings),
+            'refused': dict(self.refused), 'samples_missing': self.samples_missing,
+            'sample_gaps': self.sample_gaps, 'stances_incomplete': self.stances_incomplete,
         }
 
 
@@ -125,18 +134,18 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
         first_step: Optional[int] = None
         last_step: Optional[int] = None
         bad = 0
+        refused = inputs.InputCounts()
         done = 0
         for item in reader.messages(wanted):
             done += 1
             counts[item.topic] += 1
             try:
                 if item.topic == topics.JOINT_STATES.name:
-                    sample = wire.parse_joint_state(item.msg)
-                    if sample is not None:
-                        n_joint += 1
-                        pipeline.on_joint_state(*sample)
+                    sample = inputs.decode_joint_state(item.msg)
+                    n_joint += 1
+                    pipeline.on_joint_state(*sample)
                 elif item.topic == topics.IMPACT.name:
-                    record = wire.parse_impact(item.msg)
+                    record = inputs.decode_impact(item.msg)
                     n_impacts += 1
                     step = record.impact.step
                     runs.add(record.run_id)
@@ -146,10 +155,18 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
                     if out is not None:
                         analyses.append(out)
                 else:
+                    status = inputs.decode_status(item.msg)
                     n_status += 1
-                    pipeline.on_status(wire.parse_status(item.msg))
-            except (wire.MessageFormatError, AttributeError, IndexError, TypeError,
-                    ValueError) as exc:
+                    pipeline.on_status(status)
+            except inputs.InputError as exc:
+                # Refused by the rules the live analyzer applies (counted per kind).
+                refused.add(exc)
+                bad += 1
+                if bad <= 3:
+                    contents.warnings.append(f'skipped a {item.topic} message at log time '
+                                             f'{item.log_time_ns} ns: {one_line(exc)} '
+                                             f'({exc.key})')
+            except (AttributeError, IndexError, TypeError, ValueError) as exc:
                 # A message of the right type but not our layout (another publisher).
                 bad += 1
                 if bad <= 3:
@@ -161,6 +178,9 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
             progress(done, total if total >= 0 else done)
         if bad > 3:
             contents.warnings.append(f'{bad} malformed messages skipped in total')
+        if hasattr(pipeline, 'end_of_input'):
+            pipeline.end_of_input()
+        loss = getattr(pipeline, 'loss', None)
         if n_impacts == 0:
             what = 'the readable prefix of ' if contents.truncated else ''
             raise BagError(f'{what}bag {path!r} contains no decodable {REQUIRED_TOPIC} '
@@ -175,7 +195,11 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
             segments=len(summaries), runs=len(runs), first_step=first_step,
             last_step=last_step, step_gaps=gaps, analyses=analyses,
             segment_summaries=summaries, final=summaries[-1] if summaries else {},
-            warnings=contents.warnings, topics_in_bag=topics_in_bag)
+            warnings=contents.warnings, topics_in_bag=topics_in_bag,
+            refused=refused.as_dict(),
+            samples_missing=int(getattr(loss, 'missing', 0)),
+            sample_gaps=int(getattr(loss, 'gap_count', 0)),
+            stances_incomplete=int(getattr(pipeline, 'stances_incomplete', 0)))
 
 
 def _bar_callback(bar: Any) -> Callable[[int, int], None]:
@@ -243,7 +267,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result.summary())
     else:
+        refused = sum(result.refused.values())
         print(f'replayed {args.bag}: {result.impacts} impacts '
               f'(steps {result.first_step}..{result.last_step}), {result.joint_states} '
-              f'joint states, {result.segments} segments -> {rrd}')
+              f'joint states, {result.segments} segments, {refused} messages refused, '
+              f'{result.samples_missing} joint states missing -> {rrd}')
     return 0

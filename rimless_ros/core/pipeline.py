@@ -19,6 +19,18 @@ else ``params_next`` of the latest impact at or before t, else the latest
 impact record carries them for both the stance that ends and the one that
 begins (``mass_next``, ...), so the result is the same whatever the arrival
 order, also across a change of m, l or g.
+
+Bounded memory: the lookup keeps the latest :data:`MAX_IMPACT_HISTORY`
+impacts of the run (a sample is never older than that many steps when it
+arrives), the analyzer bounds its segments (``step_analysis.MAX_SEGMENTS``).
+
+Joint-state loss: the stamps of the samples go through a
+:class:`rimless_ros.core.sample_loss.GridLossDetector`; each gap found is
+reported through ``log`` and the sink (``log_sample_loss(t, missing, total)``
+if the sink has it, else a ``log_event``), counted in :attr:`loss`, and the
+stance it falls in is reported at its impact as incomplete (its energy
+samples are missing; no estimate is computed from joint-state samples, the
+return-map estimates use the impact records only).
 """
 
 from __future__ import annotations
@@ -30,11 +42,17 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from rimless_ros.core.params import WheelParams
+from rimless_ros.core.records import validate_impact_record
+from rimless_ros.core.sample_loss import Gap, GridLossDetector
 from rimless_ros.core.step_analysis import (ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR,
                                             StepAnalyzer)
 
 LogFn = Callable[[str, str], None]
 """``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""
+
+MAX_IMPACT_HISTORY = 1000
+"""Impacts kept per run for the by-time parameter lookup (:meth:`AnalysisPipeline.params_at`);
+older ones are forgotten (about 0.2 kB each)."""
 
 
 def params_from_status(status: Dict[str, str]) -> Optional[WheelParams]:
@@ -44,7 +62,7 @@ def params_from_status(status: Dict[str, str]) -> Optional[WheelParams]:
                            mass=float(status['mass']),
                            leg_length=float(status['leg_length']),
                            gravity=float(status['gravity']))
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         return None
 
 
@@ -70,6 +88,8 @@ class AnalysisPipeline:
         self.analyzer = StepAnalyzer(abs_floor=abs_floor, rel_floor=rel_floor)
         self.sink = sink
         self._log = log or (lambda level, text: None)
+        self.loss = GridLossDetector()  # totals kept across reset (a counter, like received)
+        self.stances_incomplete = 0  # stances that ended with joint-state samples missing
         self.reset()
 
     def reset(self) -> None:
@@ -84,6 +104,8 @@ class AnalysisPipeline:
         self.last_analysis: Optional[ImpactAnalysis] = None
         self.impacts = 0
         self.rejected = 0
+        self.loss.restart()
+        self._stance_missing = 0  # samples missing in the stance in progress
 
     # -- sink -------------------------------------------------------------
 
@@ -123,6 +145,8 @@ class AnalysisPipeline:
         self._times = []
         self._next = []
         self._ended = []
+        self.loss.restart()
+        self._stance_missing = 0
 
     # -- inputs -----------------------------------------------------------
 
@@ -138,6 +162,7 @@ class AnalysisPipeline:
         the parameters are looked up per sample time, in O(log n) per batch when
         the batch lies inside one stance.
         """
+        self._loss_check(t)
         if np.ndim(t) == 0:
             params = self.params_at(float(t))
             if params is None:
@@ -159,6 +184,26 @@ class AnalysisPipeline:
                 out = self._energies_grouped(t_arr, th, v)
         self._sink_call('log_joint_states', t, theta, wheel_rotation, theta_dot, out)
         return out
+
+    def _loss_check(self, t: Any) -> None:
+        """Feed the stamps to the loss detector; report every gap it confirms."""
+        self._report_gaps(self.loss.feed(np.atleast_1d(np.asarray(t, dtype=float))))
+
+    def _report_gaps(self, gaps: List[Gap]) -> None:
+        for gap in gaps:
+            self._stance_missing += gap.missing
+            text = (f'{gap.missing} joint-state samples missing between t = '
+                    f'{gap.t_before:.9g} s and {gap.t_after:.9g} s '
+                    f'({self.loss.missing} in {self.loss.gap_count} gaps so far)')
+            self._log('WARN', text)
+            if self.sink is not None and hasattr(self.sink, 'log_sample_loss'):
+                self._sink_call('log_sample_loss', gap.t_after, gap.missing, self.loss.missing)
+            else:
+                self._sink_call('log_event', gap.t_after, text, 'WARN')
+
+    def end_of_input(self) -> None:
+        """Confirm a gap still pending at the end of the input (replay, shutdown)."""
+        self._report_gaps(self.loss.flush())
 
     def _one_interval(self, t_arr: np.ndarray) -> bool:
         """Return whether all times lie between the same two known impacts."""
@@ -197,6 +242,7 @@ class AnalysisPipeline:
         try:
             # Validate both stances' parameters before the analyzer stores the
             # record: a rejected record must leave every state untouched.
+            validate_impact_record(record)
             params = record.params
             params_next = record.params_next
             result = self.analyzer.consume(record)
@@ -213,11 +259,22 @@ class AnalysisPipeline:
         self._times.insert(k, t)
         self._next.insert(k, params_next)
         self._ended.insert(k, params)
+        if len(self._times) > MAX_IMPACT_HISTORY:
+            del self._times[0], self._next[0], self._ended[0]
         self.impacts += 1
         self.last_analysis = result
         self._sink_call('log_impact', record, result)
         for text in result.events:
             self._sink_call('log_event', t, text, 'INFO')
+        if self._stance_missing:
+            # The stance's energy samples are incomplete: say so, never silently.
+            self.stances_incomplete += 1
+            text = (f'stance ending at step {record.impact.step} is incomplete: '
+                    f'{self._stance_missing} joint-state samples missing; its energy '
+                    'samples are unavailable where missing')
+            self._log('WARN', text)
+            self._sink_call('log_event', t, text, 'WARN')
+            self._stance_missing = 0
         return result
 
     def on_status(self, status: Dict[str, str]) -> None:
@@ -228,7 +285,7 @@ class AnalysisPipeline:
             self._status_params = params
         try:
             run_id: Optional[int] = int(float(status.get('run_id', '')))
-        except ValueError:
+        except (TypeError, ValueError, OverflowError):  # '', 'abc', 'nan', 'inf', '1e400'
             run_id = None
         if run_id is not None and self._run_id is not None and run_id != self._run_id:
             # A reset/restart announced by the status: forget the old run's
@@ -236,7 +293,7 @@ class AnalysisPipeline:
             self._new_run(run_id)
         try:
             t = float(status.get('time', 'nan'))
-        except ValueError:
+        except (TypeError, ValueError):
             t = math.nan
         self._sink_call('log_status', t, dict(status))
 

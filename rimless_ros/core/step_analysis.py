@@ -206,7 +206,8 @@ class _Segment:
     last_step: int = 0
     impacts: int = 0
     last: Optional[ImpactAnalysis] = None
-    estimates: Dict[str, List[float]] = field(default_factory=dict)
+    estimates: Dict[str, float] = field(default_factory=dict)  # last above-noise value
+    counts: Dict[str, int] = field(default_factory=dict)  # number of above-noise values
 
 
 def _ratio(num: float, den: float, floor_num: float, floor_den: float) -> Optional[float]:
@@ -216,9 +217,23 @@ def _ratio(num: float, den: float, floor_num: float, floor_den: float) -> Option
     return None
 
 
+MAX_SEGMENTS = 1000
+"""Segments kept for :meth:`StepAnalyzer.segment_summaries` (the latest); older ones are
+dropped and counted in ``segments_dropped``.  A segment costs about 2 kB and starts only at
+a parameter change, reset, run or gap, so this bounds the history, not the impact count."""
+MAX_THEORIES = 256
+"""Closed-form results cached per distinct (parameters, model, run) key, then recomputed."""
+
+
 class StepAnalyzer:
     """
     Consume impact records in order and produce one :class:`ImpactAnalysis` each.
+
+    Memory is bounded whatever the number of impacts: per segment only the
+    last value and the count of each estimate are kept (what
+    :meth:`segment_summaries` reports), at most :data:`MAX_SEGMENTS`
+    segments and :data:`MAX_THEORIES` cached theories, and the last two
+    forward impacts of the chain.
 
     Parameters
     ----------
@@ -248,11 +263,13 @@ class StepAnalyzer:
         self._prev: Optional[Any] = None  # previous record (any segment)
         self._theory_cache: Dict[Tuple[Any, ...], Theory] = {}
         self.total_gap = 0
+        self.segments_total = 0
+        self.segments_dropped = 0
 
     @property
     def segments(self) -> int:
-        """Return the number of segments so far."""
-        return len(self._segments)
+        """Return the number of segments so far (also those dropped past MAX_SEGMENTS)."""
+        return self.segments_total
 
     def floor(self, reference: Optional[float]) -> float:
         """Return the noise floor [rad/s] for errors of a rate of size ``reference``."""
@@ -263,6 +280,8 @@ class StepAnalyzer:
         th = self._theory_cache.get(key)
         if th is None:
             th = Theory.of(params, model)
+            if len(self._theory_cache) >= MAX_THEORIES:
+                self._theory_cache.clear()
             self._theory_cache[key] = th
         return th
 
@@ -307,10 +326,14 @@ class StepAnalyzer:
         th = self._theory(key, params, model)
         reason, gap, events = self._boundary(record, key)
         if reason is not None:
-            seg = _Segment(index=len(self._segments), key=key, params=params, model=model,
+            seg = _Segment(index=self.segments_total, key=key, params=params, model=model,
                            run_id=record.run_id, theory=th, first_step=imp.step,
                            start_reason=reason, gap_before=gap)
             self._segments.append(seg)
+            self.segments_total += 1
+            if len(self._segments) > MAX_SEGMENTS:
+                del self._segments[0]
+                self.segments_dropped += 1
             self._history = []
             self.total_gap += gap
             events = events + [
@@ -349,7 +372,8 @@ class StepAnalyzer:
         seg.last = result
         for k in ESTIMATE_KEYS:
             if est[k] is not None:
-                seg.estimates.setdefault(k, []).append(est[k])
+                seg.estimates[k] = est[k]
+                seg.counts[k] = seg.counts.get(k, 0) + 1
         self._prev = record
         return result
 
@@ -442,8 +466,7 @@ class StepAnalyzer:
                 'step_error_plus_last': last.step_error_plus if last else None,
             }
             for k in ESTIMATE_KEYS:
-                values = seg.estimates.get(k, [])
-                row[k] = values[-1] if values else None
-                row['n_' + k] = len(values)
+                row[k] = seg.estimates.get(k)
+                row['n_' + k] = seg.counts.get(k, 0)
             out.append(row)
         return out

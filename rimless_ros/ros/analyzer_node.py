@@ -39,8 +39,12 @@ Parameters: :data:`PARAMETERS` (``rerun`` 'off' | 'file' | 'grpc',
 ``rerun_path``, ``rerun_url``, ``noise_floor`` (relative),
 ``abs_noise_floor`` [rad/s], ``energy_publish_rate`` [Hz of wall time]).
 ``/diagnostics`` also carries the joint-state counters (status
-'rimless analyzer joint states': received, analysed, malformed (ignored:
-non-finite values or not the documented layout), energy messages).
+'rimless analyzer joint states': received, analysed, malformed (the total of
+the refused messages of all three topics), one count per kind of refused
+input (:data:`rimless_ros.ros.inputs.INPUT_KEYS`: ignored, never fatal),
+``samples_missing`` / ``sample_gaps`` / ``last_gap`` (joint states missing
+from the publish-rate grid, :mod:`rimless_ros.core.sample_loss`),
+``stances_incomplete``, energy messages).
 Services: ``~/reset`` (std_srvs/Trigger) clears the analysis; ``~/summary``
 (std_srvs/Trigger) returns the segment summaries as JSON in ``message``.
 ``use_sim_time`` defaults to true in :func:`main` (the node runs on ``/clock``;
@@ -66,6 +70,7 @@ from rclpy.executors import (ExternalShutdownException, ShutdownException,
 from rclpy.node import Node
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
+from rimless_ros.ros import inputs
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
@@ -238,7 +243,8 @@ class AnalyzerNode(Node):
             abs_floor=self._abs_floor, rel_floor=self._rel_floor, log=self._log)
         self._buffer = JointStateBuffer()  # received, not yet analysed /joint_states samples
         self._buffer_lock = threading.Lock()  # appended by the receiver thread
-        self._malformed_impacts = 0  # /rimless/impact messages not of the documented layout
+        # Refused /rimless/impact and /rimless/status messages, per inputs.INPUT_KEYS.
+        self._refused = inputs.InputCounts()
         self._analysed = 0  # /joint_states samples that entered the analysis (parameters known)
         self._energy_published = 0  # energy_kinetic messages published
         self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
@@ -388,13 +394,16 @@ class AnalyzerNode(Node):
             # No catch-up burst after a quiet spell: the next one is due a period later.
             self._energy_due = max(self._energy_due + 1.0 / self._energy_rate, now)
 
+    def _refuse(self, exc: inputs.InputError) -> None:
+        """Count and log (throttled) a refused message (see :mod:`rimless_ros.ros.inputs`)."""
+        self._refused.add(exc)
+        self.get_logger().warning(f'{exc} ({exc.key})', throttle_duration_sec=5.0)
+
     def _on_impact(self, msg: Any) -> None:
         try:
-            record = rm.parse_impact(msg)
-        except rm.MessageFormatError as exc:
-            self._malformed_impacts += 1
-            self.get_logger().warning(f'ignoring a malformed {topics.IMPACT.name}: {exc}',
-                                      throttle_duration_sec=5.0)
+            record = inputs.decode_impact(msg)
+        except inputs.InputError as exc:
+            self._refuse(exc)
             return
         # The samples of the stance this impact ends first, the later ones
         # after it: each is analysed and drawn with its own stance, whatever
@@ -430,8 +439,13 @@ class AnalyzerNode(Node):
         self._last_summary = status
 
     def _on_status(self, msg: Any) -> None:
+        try:
+            status = inputs.decode_status(msg)
+        except inputs.InputError as exc:
+            self._refuse(exc)
+            return
         self._flush()
-        self._pipeline.on_status(rm.parse_status(msg))
+        self._pipeline.on_status(status)
 
     def _on_reset(self, request: Any, response: Any) -> Any:
         self._flush()
@@ -464,20 +478,37 @@ class AnalyzerNode(Node):
                                     name='rimless analyzer joint states',
                                     message=f'{self._analysed} samples analysed',
                                     hardware_id='rimless_ros')
+        refused = self.input_counts()
+        loss = self._pipeline.loss
         counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('received', self._buffer.received), ('analysed', self._analysed),
             ('buffered', len(self._buffer)),
-            ('malformed', self._buffer.malformed + self._malformed_impacts),
+            ('malformed', sum(refused.values())),
+            *refused.items(),
+            ('samples_missing', loss.missing), ('sample_gaps', loss.gap_count),
+            ('last_gap', (f'{loss.gaps[-1].missing} samples before t = '
+                          f'{loss.gaps[-1].t_after:.9g} s') if loss.gaps else ''),
+            ('stances_incomplete', self._pipeline.stances_incomplete),
             ('energy_messages', self._energy_published),
             ('energy_publish_rate', repr(self._energy_rate)))]
+        if loss.missing:
+            counters.level = DiagnosticStatus.WARN
         array.status.append(counters)
         self._diag_pub.publish(array)
+
+    def input_counts(self) -> Dict[str, int]:
+        """Return the refused messages per :data:`rimless_ros.ros.inputs.INPUT_KEYS` key."""
+        counts = self._refused.as_dict()
+        counts['joint_state_layout'] += self._buffer.layout
+        counts['joint_state_nonfinite'] += self._buffer.malformed
+        return counts
 
     def close(self) -> None:
         """Stop the receiver, analyse the buffered samples, close the sink (at shutdown)."""
         try:
             self._receiver.close()
             self._flush(publish=False)  # the context may be shut down already
+            self._pipeline.end_of_input()
         finally:
             self._pipeline.close()
 

@@ -13,14 +13,11 @@ sim time for later (an impact first takes the samples of the stance it ends).
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
-from rimless_ros.ros import wire
-
-STANCE, WHEEL = wire.JOINT_NAMES
+from rimless_ros.ros import inputs
 
 
 @dataclass(frozen=True)
@@ -47,15 +44,18 @@ class JointStateBuffer:
     Samples (t, theta, wheel_rotation, theta_dot) received and not yet analysed.
 
     Counters: ``received`` (well-formed layout, appended) and ``malformed``
-    (dropped by :meth:`take` for a non-finite t, theta or theta_dot).  A
-    JointState without the ``stance_leg`` joint's position and velocity
-    (another publisher on the topic) is ignored and counted in neither.
+    (dropped by :meth:`take` for a non-finite t, theta or theta_dot, or an
+    infinite wheel rotation: :func:`rimless_ros.ros.inputs.sample_is_finite`).
+    A JointState not of the documented layout (another publisher on the topic:
+    no ``stance_leg`` joint, missing velocity, lengths that differ, empty) is
+    ignored and counted in ``layout`` only.
     """
 
     def __init__(self) -> None:
         """Start empty with zero counters."""
         self.received = 0
         self.malformed = 0
+        self.layout = 0
         self._clear()
 
     def __len__(self) -> int:
@@ -63,22 +63,22 @@ class JointStateBuffer:
         return len(self._t)
 
     def append(self, msg: Any) -> None:
-        """Append one JointState (rclpy or duck-typed) sample; no other per-message work."""
-        names = msg.name
-        if (len(names) == 2 and names[0] == STANCE and len(msg.velocity) >= 1
-                and len(msg.position) >= 2):
-            # The simulator's layout (wire.build_joint_state): no list copies.
-            pos = msg.position
-            self._t.append(wire.stamp_to_seconds(msg.header.stamp))
-            self._theta.append(pos[0])
-            self._wheel.append(pos[1] if names[1] == WHEEL else math.nan)
-            self._theta_dot.append(msg.velocity[0])
-        else:
-            sample = wire.parse_joint_state(msg)
-            if sample is None:
-                return
-            for column, value in zip(self._columns(), sample):
-                column.append(value)
+        """
+        Append one JointState (rclpy or duck-typed) sample; no other per-message work.
+
+        The layout is checked by :func:`rimless_ros.ros.inputs.joint_state_sample`
+        (the rule ``rimless replay`` applies too); a refused message is counted
+        in ``layout`` and ignored.
+        """
+        try:
+            sample = inputs.joint_state_sample(msg)
+        except inputs.InputError:
+            self.layout += 1
+            return
+        self._t.append(sample[0])
+        self._theta.append(sample[1])
+        self._wheel.append(sample[2])
+        self._theta_dot.append(sample[3])
         self.received += 1
 
     def take(self, until: Optional[float] = None) -> Optional[JointStateBatch]:
@@ -94,7 +94,7 @@ class JointStateBuffer:
         self._clear()
         # A foreign publisher may send NaN/inf: such samples are counted and
         # dropped here, in one vectorized test, not per message.
-        finite = np.isfinite(t) & np.isfinite(theta) & np.isfinite(theta_dot)
+        finite = inputs.sample_is_finite(t, theta, wheel, theta_dot)
         if not finite.all():
             self.malformed += int((~finite).sum())
             t, theta, wheel, theta_dot = (c[finite] for c in (t, theta, wheel, theta_dot))
