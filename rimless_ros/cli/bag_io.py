@@ -337,6 +337,7 @@ class BagReader:
         self._link: Optional[Path] = None
         self.contents = BagContents(path=str(path), storage=storage, topics={},
                                     message_count=-1)
+        _check_limits(target)
         self._open(target, storage)
 
     def _open(self, target: Path, storage: str) -> None:
@@ -345,7 +346,8 @@ class BagReader:
         from rosbags.serde import SerdeError
         from rosbags.typesys import TypesysError
         errors = (AnyReaderError, ReaderError, SerdeError, TypesysError, OSError, ValueError,
-                  KeyError, TypeError, AssertionError, IndexError, UnicodeDecodeError)
+                  KeyError, TypeError, AssertionError, IndexError, UnicodeDecodeError,
+                  RecursionError)
         opened = _bare_path(target, storage) if storage in ('mcap', 'sqlite3') else target
         if opened != target:
             self._link = opened
@@ -439,6 +441,8 @@ class BagReader:
             for conn, stamp, raw in reader.messages(connections=conns):
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
+                except RecursionError:
+                    raise _recursive(self.path, conn.msgtype) from None
                 except (AnyReaderError, SerdeError) as exc:
                     self.contents.warnings.append(
                         f'undecodable message on {conn.topic} at log time {stamp} ns: '
@@ -446,7 +450,7 @@ class BagReader:
                     continue
                 yield BagMessage(conn.topic, conn.msgtype, int(stamp), msg)
         except (ReaderError, AnyReaderError, OSError, ValueError, KeyError, IndexError,
-                AssertionError) as exc:
+                AssertionError, RecursionError) as exc:
             raise BagError(f'cannot read bag {str(self.path)!r}: {one_line(exc)}') from None
 
     def _messages_truncated(self, topics: Sequence[str]) -> Iterator[BagMessage]:
@@ -468,6 +472,8 @@ class BagReader:
                 if schema.name not in registered:
                     try:
                         store.register(_types_from_schema(schema))
+                    except RecursionError:
+                        raise _recursive(self.path, schema.name) from None
                     except (TypesysError, ValueError, AssertionError) as exc:
                         self.contents.warnings.append(
                             f'cannot parse the definition of {schema.name}: {one_line(exc)}')
@@ -478,11 +484,32 @@ class BagReader:
                 topic, msgtype = channels[record.channel_id]
                 try:
                     msg = store.deserialize_cdr(record.data, msgtype)
-                except SerdeError as exc:
+                except RecursionError:
+                    raise _recursive(self.path, msgtype) from None
+                except (SerdeError, ValueError, IndexError) as exc:
                     self.contents.warnings.append(
                         f'undecodable message on {topic}: {one_line(exc)}')
                     continue
                 yield BagMessage(topic, msgtype, int(record.log_time), msg)
+
+
+def _recursive(path: Path, msgtype: str) -> BagError:
+    return BagError(f'cannot read bag {str(path)!r}: the message definition of {msgtype} '
+                    'is recursive or nested too deeply')
+
+
+def _check_limits(target: Optional[Path]) -> None:
+    """Refuse MCAP chunks beyond :data:`rimless_ros.cli.bag_limits.MAX_CHUNK_BYTES`."""
+    from rimless_ros.cli.bag_limits import check_mcap_chunks
+    if target is None:
+        return
+    files = sorted(target.glob('*.mcap')) if target.is_dir() else [target]
+    for mcap_file in files:
+        if _sniff(mcap_file) == 'mcap':
+            try:
+                check_mcap_chunks(mcap_file, BagError)
+            except OSError as exc:
+                raise BagError(f'cannot read {str(mcap_file)!r}: {exc.strerror}') from None
 
 
 def _types_from_schema(schema: Any) -> Dict[str, Any]:
