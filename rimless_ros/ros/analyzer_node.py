@@ -73,6 +73,7 @@ from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
 from rimless_ros.ros import inputs
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
+from rimless_ros.ros.guarded_spin import spin_guarded
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
 from rimless_ros.ros.parameters import ParamSpec
 from sensor_msgs.msg import JointState
@@ -245,6 +246,7 @@ class AnalyzerNode(Node):
         self._buffer_lock = threading.Lock()  # appended by the receiver thread
         # Refused /rimless/impact and /rimless/status messages, per inputs.INPUT_KEYS.
         self._refused = inputs.InputCounts()
+        self._callback_errors = 0  # exceptions of callbacks (e.g. rclpy's /clock, sec < 0)
         self._analysed = 0  # /joint_states samples that entered the analysis (parameters known)
         self._energy_published = 0  # energy_kinetic messages published
         self._latest: Optional[Tuple[float, float]] = None  # unpublished (E_lin, K)
@@ -489,12 +491,20 @@ class AnalyzerNode(Node):
             ('last_gap', (f'{loss.gaps[-1].missing} samples before t = '
                           f'{loss.gaps[-1].t_after:.9g} s') if loss.gaps else ''),
             ('stances_incomplete', self._pipeline.stances_incomplete),
+            ('callback_errors', self._callback_errors),
             ('energy_messages', self._energy_published),
             ('energy_publish_rate', repr(self._energy_rate)))]
         if loss.missing:
             counters.level = DiagnosticStatus.WARN
         array.status.append(counters)
         self._diag_pub.publish(array)
+
+    def on_callback_error(self, exc: Exception) -> None:
+        """Count and log an exception a callback raised (see :mod:`.guarded_spin`)."""
+        self._callback_errors += 1
+        self.get_logger().error(f'ignoring a message whose callback failed: '
+                                f'{type(exc).__name__}: {_one_line(exc)}',
+                                throttle_duration_sec=5.0)
 
     def input_counts(self) -> Dict[str, int]:
         """Return the refused messages per :data:`rimless_ros.ros.inputs.INPUT_KEYS` key."""
@@ -530,7 +540,7 @@ def main(args: Optional[List[str]] = None) -> int:
     status = 0
     try:
         node = AnalyzerNode()
-        rclpy.spin(node)
+        spin_guarded(node, node.on_callback_error)
     except StartupError as exc:
         print(f'rimless_analyzer: {exc}', file=sys.stderr)
         status = 2

@@ -17,7 +17,15 @@ Pure bookkeeping (no rclpy, no physics), used by
   behind wall time by the excess instead of publishing a huge burst);
 * as fast as possible (real_time_factor 0): ``burst_limit`` samples per tick;
 * a publish_rate change continues the new grid right after the last
-  published stamp (:meth:`SampleSchedule.change_rate`).
+  published stamp (:meth:`SampleSchedule.change_rate`);
+* the work of one tick is bounded by wall time, not only by ``burst_limit``:
+  :meth:`SampleSchedule.record_tick` learns the wall cost of a sample, and
+  :meth:`SampleSchedule.burst` lets at most :data:`TICK_BUDGET` of it into a
+  tick, so services and parameter calls of the node wait for at most one
+  such tick whatever ``burst_limit`` (1..100000) and ``real_time_factor``;
+* the timer period is at most :data:`MAX_TICK_PERIOD` (a publish_rate or
+  real_time_factor of 1e-300 would ask for a 1e300 s period: the rcl timer
+  overflows); extra ticks find nothing due and cost nothing.
 """
 
 from __future__ import annotations
@@ -34,6 +42,13 @@ MAX_BACKLOG = 0.5
 beyond it (the machine truly stalled, or ``burst_limit`` per tick is below the due rate)
 the clock is re-anchored at the last published sample: sim time then falls behind wall
 time by the excess instead of publishing a huge burst."""
+MAX_TICK_PERIOD = 0.1
+"""Longest timer period [s wall]; slow sample rates tick more often and publish nothing."""
+TICK_BUDGET = 0.02
+"""Wall time [s] of publishing allowed per tick (bounds the latency of services and
+parameter calls, which run between ticks in the same executor)."""
+FIRST_BURST = 100
+"""Samples per tick before the first cost measurement (a conservative start)."""
 STAMP_RESOLUTION = 1e-9
 """Resolution of a ROS stamp [s]: grid instants closer than half of it are the same stamp."""
 
@@ -73,6 +88,25 @@ class SampleSchedule:
         """Grid index of the next sample to publish (stamp next_k / rate)."""
         self.anchor: Optional[Tuple[float, float]] = None
         """(wall [s], sim [s]) pair that maps wall time to sim time; None until the next tick."""
+        self.cost = 0.0
+        """Smoothed wall time [s] of one published sample or impact (0: not measured yet)."""
+
+    def record_tick(self, units: int, seconds: float) -> None:
+        """Learn the cost of a tick that published ``units`` samples + impacts in ``seconds``."""
+        if units <= 0 or not math.isfinite(seconds) or seconds < 0.0:
+            return
+        cost = seconds / units
+        self.cost = cost if self.cost == 0.0 else 0.7 * self.cost + 0.3 * cost
+
+    def burst(self) -> int:
+        """Return the samples allowed in one tick: burst_limit, within TICK_BUDGET of wall."""
+        if self.cost <= 0.0:
+            return min(self.burst_limit, FIRST_BURST)
+        return max(1, min(self.burst_limit, int(TICK_BUDGET / self.cost)))
+
+    def max_impacts(self) -> int:
+        """Return the impacts allowed in one tick (each costs about one sample or more)."""
+        return self.burst()
 
     def restart(self) -> None:
         """Begin a run at t = 0 (start or reset): grid index 0, unanchored."""
@@ -86,7 +120,12 @@ class SampleSchedule:
     def tick_period(self) -> float:
         """Return the timer period [s wall]: one sample period, at least TICK_PERIOD."""
         rate, rtf = self.rate, self.real_time_factor
-        return TICK_PERIOD if rtf == 0.0 else max(TICK_PERIOD, 1.0 / (rate * rtf))
+        if rtf == 0.0:
+            return TICK_PERIOD
+        per_second = rate * rtf  # samples per wall second (may underflow to 0)
+        if per_second * MAX_TICK_PERIOD <= 1.0:
+            return MAX_TICK_PERIOD
+        return max(TICK_PERIOD, 1.0 / per_second)
 
     def set_anchor(self, now: float, sim_time: float, until_next_tick: float) -> None:
         """
@@ -101,7 +140,7 @@ class SampleSchedule:
         rate, rtf = self.rate, self.real_time_factor
         period = self.tick_period()
         delay = 0.0
-        if rate * rtf * TICK_PERIOD <= 1.0:  # one sample per tick
+        if rate * rtf * TICK_PERIOD <= 1.0 and period < MAX_TICK_PERIOD:  # one per tick
             to_sample = (self.next_k / rate - sim_time) / rtf
             delay = (until_next_tick - 0.5 * period - to_sample) % period
         self.anchor = (now + delay, sim_time)
@@ -117,7 +156,7 @@ class SampleSchedule:
         ``until_next_tick()`` [s] is asked only when a new anchor is set.
         At most ``burst_limit`` samples are due per call.
         """
-        rate, rtf, burst = self.rate, self.real_time_factor, self.burst_limit
+        rate, rtf, burst = self.rate, self.real_time_factor, self.burst()
         if rtf == 0.0:
             target_k = self.next_k + burst - 1
             return target_k / rate, target_k

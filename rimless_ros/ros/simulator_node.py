@@ -169,9 +169,15 @@ class SimulatorNode(Node):
         """Publish the samples and impacts due now (see the module docstring)."""
         if not self._advancing():
             return
-        due = self._schedule.target(time.monotonic(), self._sim_time, self._until_next_tick)
+        start = time.monotonic()
+        due = self._schedule.target(start, self._sim_time, self._until_next_tick)
         if due is not None:
+            k0, steps0 = self._schedule.next_k, self._sim.step_index
             self._advance(*due)
+            # Wall cost per sample/impact: bounds the next ticks (SampleSchedule.burst).
+            self._schedule.record_tick(
+                self._schedule.next_k - k0 + self._sim.step_index - steps0,
+                time.monotonic() - start)
 
     def _advance(self, t_target: float, target_k: int) -> None:
         """Publish grid samples k <= target_k and impacts up to sim time t_target [s]."""
@@ -182,6 +188,7 @@ class SimulatorNode(Node):
         if self._prev_stance is not None:
             # New-grid instants of the stance that already ended (rate change).
             self._publish_stance(self._prev_stance, target_k)
+        impacts_left = self._schedule.max_impacts()
         while True:
             halt = self._sim.halt_time
             if t_target >= halt:
@@ -206,6 +213,12 @@ class SimulatorNode(Node):
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
                 self._stopped_reason = f'stopped: max_steps = {max_steps} reached'
+                t_target = impact.time
+                break
+            impacts_left -= 1
+            if impacts_left <= 0 and t_target > impact.time:
+                # Many stances per sample (a slow publish_rate): the rest next tick,
+                # so that one tick stays within SampleSchedule's wall budget.
                 t_target = impact.time
                 break
         self._sim_time = t_target
