@@ -196,10 +196,16 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
             last_step=last_step, step_gaps=gaps, analyses=analyses,
             segment_summaries=summaries, final=summaries[-1] if summaries else {},
             warnings=contents.warnings, topics_in_bag=topics_in_bag,
-            refused=refused.as_dict(),
+            refused=_with_rejected(refused.as_dict(), pipeline),
             samples_missing=int(getattr(loss, 'missing', 0)),
             sample_gaps=int(getattr(loss, 'gap_count', 0)),
             stances_incomplete=int(getattr(pipeline, 'stances_incomplete', 0)))
+
+
+def _with_rejected(counts: Dict[str, int], pipeline: Any) -> Dict[str, int]:
+    """Add the impacts the pipeline itself refused (as the live analyzer counts them)."""
+    counts['invalid_impact'] += int(getattr(pipeline, 'rejected', 0))
+    return counts
 
 
 def _bar_callback(bar: Any) -> Callable[[int, int], None]:

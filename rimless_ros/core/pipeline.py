@@ -163,6 +163,12 @@ class AnalysisPipeline:
         the batch lies inside one stance.
         """
         self._loss_check(t)
+        with np.errstate(over='ignore', invalid='ignore'):
+            # A foreign sample near 1e308 overflows theta_dot**2 to inf: not published.
+            return self._energies_of(t, theta, wheel_rotation, theta_dot)
+
+    def _energies_of(self, t: Any, theta: Any, wheel_rotation: Any,
+                     theta_dot: Any) -> Optional[Dict[str, Any]]:
         if np.ndim(t) == 0:
             params = self.params_at(float(t))
             if params is None:
@@ -245,8 +251,10 @@ class AnalysisPipeline:
             validate_impact_record(record)
             params = record.params
             params_next = record.params_next
-            result = self.analyzer.consume(record)
-        except ValueError as exc:
+            with np.errstate(over='ignore', invalid='ignore'):
+                result = self.analyzer.consume(record)
+        except (ValueError, ArithmeticError) as exc:
+            # ArithmeticError: valid parameters whose closed forms overflow (l = 1e308).
             self.rejected += 1
             text = f'impact record rejected (step {record.impact.step}): {exc}'
             self._log('WARN', text)

@@ -511,6 +511,7 @@ class AnalyzerNode(Node):
         counts = self._refused.as_dict()
         counts['joint_state_layout'] += self._buffer.layout
         counts['joint_state_nonfinite'] += self._buffer.malformed
+        counts['invalid_impact'] += self._pipeline.rejected  # refused by the analysis
         return counts
 
     def close(self) -> None:
