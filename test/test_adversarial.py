@@ -475,7 +475,8 @@ def test_sigstop_loss_is_counted_exactly():
             time.sleep(3.0)  # the stall itself, not a synchronisation
         finally:
             os.kill(proc.pid, signal.SIGCONT)
-        c = _counters(tn, pred=lambda c: int(c['samples_missing']) > 0)
+        c = _counters(tn, pred=lambda c: int(c['samples_missing']) > 0
+                      and int(c['stances_incomplete']) >= 1)
         from std_srvs.srv import SetBool
         client = tn.node.create_client(SetBool, '/simulator/pause')
         assert tn.call(client, SetBool.Request(data=True)).success

@@ -27,10 +27,11 @@ arrives), the analyzer bounds its segments (``step_analysis.MAX_SEGMENTS``).
 Joint-state loss: the stamps of the samples go through a
 :class:`rimless_ros.core.sample_loss.GridLossDetector`; each gap found is
 reported through ``log`` and the sink (``log_sample_loss(t, missing, total)``
-if the sink has it, else a ``log_event``), counted in :attr:`loss`, and the
-stance it falls in is reported at its impact as incomplete (its energy
-samples are missing; no estimate is computed from joint-state samples, the
-return-map estimates use the impact records only).
+if the sink has it, else a ``log_event``), counted in :attr:`loss`, and every
+stance it overlaps is counted in :attr:`stances_incomplete` (the one still in
+progress when its impact arrives, with a WARN event): its energy samples are
+missing.  No estimate is computed from joint-state samples (the return-map
+estimates use the impact records only), so none silently uses them.
 """
 
 from __future__ import annotations
@@ -197,10 +198,21 @@ class AnalysisPipeline:
 
     def _report_gaps(self, gaps: List[Gap]) -> None:
         for gap in gaps:
-            self._stance_missing += gap.missing
+            # The stances the gap overlaps: those ended by the known impacts in
+            # (t_before, t_after], and the one containing t_after (ended by the
+            # first impact after it if already known, else the stance in progress,
+            # reported at its impact).
+            lo = bisect.bisect_right(self._times, gap.t_before)
+            hi = bisect.bisect_left(self._times, gap.t_after)
+            done = hi - lo + (1 if hi < len(self._times) else 0)
+            if hi >= len(self._times):
+                self._stance_missing += gap.missing
+            self.stances_incomplete += done
             text = (f'{gap.missing} joint-state samples missing between t = '
                     f'{gap.t_before:.9g} s and {gap.t_after:.9g} s '
-                    f'({self.loss.missing} in {self.loss.gap_count} gaps so far)')
+                    f'({self.loss.missing} in {self.loss.gap_count} gaps so far); '
+                    f'the energy samples of {done + (hi >= len(self._times))} '
+                    'stance(s) are incomplete')
             self._log('WARN', text)
             if self.sink is not None and hasattr(self.sink, 'log_sample_loss'):
                 self._sink_call('log_sample_loss', gap.t_after, gap.missing, self.loss.missing)
