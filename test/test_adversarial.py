@@ -296,7 +296,7 @@ def _text(x):
 
 
 def write_bomb(path, declared=None, size=2 ** 30):
-    """A ~33 kB MCAP whose one zstd chunk expands to ``size`` bytes of zeros."""
+    """Write a ~33 kB MCAP whose one zstd chunk expands to ``size`` bytes of zeros."""
     from backports import zstd
     comp = zstd.ZstdCompressor()
     block = b'\0' * 2 ** 20
