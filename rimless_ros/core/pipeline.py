@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import time
 from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
@@ -50,6 +51,11 @@ from rimless_ros.core.step_analysis import (ABS_FLOOR, energies, ImpactAnalysis,
 
 LogFn = Callable[[str, str], None]
 """``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""
+
+LOSS_LOG_PERIOD = 5.0
+"""Wall seconds [s] between two ``log`` lines about joint-state loss (the sink gets every
+gap): at full speed a stalled reader can lose samples at every impact, and a log line per
+gap would slow the analyzer down further."""
 
 MAX_IMPACT_HISTORY = 1000
 """Impacts kept per run for the by-time parameter lookup (:meth:`AnalysisPipeline.params_at`);
@@ -91,6 +97,7 @@ class AnalysisPipeline:
         self._log = log or (lambda level, text: None)
         self.loss = GridLossDetector()  # totals kept across reset (a counter, like received)
         self.stances_incomplete = 0  # stances that ended with joint-state samples missing
+        self._loss_logged = -math.inf  # time.monotonic() of the last loss log line
         self.reset()
 
     def reset(self) -> None:
@@ -213,11 +220,18 @@ class AnalysisPipeline:
                     f'({self.loss.missing} in {self.loss.gap_count} gaps so far); '
                     f'the energy samples of {done + (hi >= len(self._times))} '
                     'stance(s) are incomplete')
-            self._log('WARN', text)
+            self._log_loss(text)
             if self.sink is not None and hasattr(self.sink, 'log_sample_loss'):
                 self._sink_call('log_sample_loss', gap.t_after, gap.missing, self.loss.missing)
             else:
                 self._sink_call('log_event', gap.t_after, text, 'WARN')
+
+    def _log_loss(self, text: str) -> None:
+        """Log ``text`` unless a loss line was logged less than LOSS_LOG_PERIOD ago."""
+        now = time.monotonic()
+        if now - self._loss_logged >= LOSS_LOG_PERIOD:
+            self._loss_logged = now
+            self._log('WARN', text + f' (logged at most every {LOSS_LOG_PERIOD:g} s)')
 
     def end_of_input(self) -> None:
         """Confirm a gap still pending at the end of the input (replay, shutdown)."""
@@ -292,7 +306,7 @@ class AnalysisPipeline:
             text = (f'stance ending at step {record.impact.step} is incomplete: '
                     f'{self._stance_missing} joint-state samples missing; its energy '
                     'samples are unavailable where missing')
-            self._log('WARN', text)
+            self._log_loss(text)
             self._sink_call('log_event', t, text, 'WARN')
             self._stance_missing = 0
         return result
