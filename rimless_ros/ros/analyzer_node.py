@@ -188,11 +188,6 @@ class JointStateReceiver:
     def __init__(self, owner: Node, callback: Any) -> None:
         """Create the node and the subscription; start the receiver thread."""
         self._context = owner.context
-        # The executor first: a signal that shuts the context down while it is
-        # being built makes rclpy 7 (Jazzy) print an "Exception ignored in
-        # Executor.__del__" traceback; built before the subscription exists, no
-        # peer can have seen this node yet (tests signal once they match it).
-        self._executor = SingleThreadedExecutor(context=self._context)
         self.node = Node(f'{owner.get_name()}_joint_states', namespace=owner.get_namespace(),
                          context=self._context, use_global_arguments=False,
                          start_parameter_services=False, enable_rosout=False)
@@ -204,6 +199,7 @@ class JointStateReceiver:
         qos.depth = MAX_BATCH
         self.node.create_subscription(
             JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos)
+        self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
                                         daemon=True)
