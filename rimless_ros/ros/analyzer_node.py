@@ -497,9 +497,14 @@ def main(args: Optional[List[str]] = None) -> int:
     rclpy.init(args=argv[:1] + list(SIM_TIME_DEFAULT) + argv[1:])
     node = None
     status = 0
+    # The executor before the node: rclpy.spin() would build one lazily, and a
+    # signal that shuts the context down in between makes that constructor fail
+    # (Jazzy then prints an 'Exception ignored in Executor.__del__' traceback).
+    executor = SingleThreadedExecutor()
     try:
         node = AnalyzerNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except StartupError as exc:
         print(f'rimless_analyzer: {exc}', file=sys.stderr)
         status = 2
