@@ -40,4 +40,7 @@ def spin_guarded(node: Any, on_error: Callable[[Exception], None],
                     raise  # the requested shutdown (see the nodes' main)
                 on_error(exc)
     finally:
-        executor.remove_node(node)
+        try:
+            executor.remove_node(node)
+        except Exception:  # noqa: B902 - the context may be shut down already (a signal)
+            pass
