@@ -120,8 +120,10 @@ def soak(c, minutes, every, warmup, burst):
             t = time.monotonic() - t0
             for k, p in procs.items():
                 rss[k].append((t, p.memory_info().rss))
-            if sim.poll() is not None or ana.poll() is not None:
-                raise RuntimeError('a node exited during the soak')
+            for child in (sim, ana):
+                if child.poll() is not None:
+                    raise RuntimeError(f'{child.name} exited ({child.poll()}) after {t:.0f} s: '
+                                       f'{child.stderr_tail(30)}')
         c.call(pause, SetBool.Request(data=True))
         wall = time.monotonic() - t0
         c.spin_until(lambda: c.status and c.status.get('paused') == 'True', TIMEOUT, 'paused')
