@@ -18,8 +18,10 @@ Pure bookkeeping (no rclpy, no physics), used by
 * as fast as possible (real_time_factor 0): ``burst_limit`` samples per tick;
 * a publish_rate change continues the new grid right after the last
   published stamp (:meth:`SampleSchedule.change_rate`);
-* the work of one tick is bounded by wall time, not only by ``burst_limit``:
-  :meth:`SampleSchedule.record_tick` learns the wall cost of a sample, and
+* the work of one tick is bounded by time, not only by ``burst_limit``:
+  :meth:`SampleSchedule.record_tick` learns the wall cost of a sample or
+  impact (the least of the last :data:`COST_WINDOW` ticks, so that one tick
+  in which the process was descheduled does not shrink the bursts), and
   :meth:`SampleSchedule.burst` lets at most :data:`TICK_BUDGET` of it into a
   tick, so services and parameter calls of the node wait for at most one
   such tick whatever ``burst_limit`` (1..100000) and ``real_time_factor``;
@@ -30,8 +32,9 @@ Pure bookkeeping (no rclpy, no physics), used by
 
 from __future__ import annotations
 
+from collections import deque
 import math
-from typing import Callable, Optional, Tuple
+from typing import Callable, Deque, Optional, Tuple
 
 import numpy as np
 
@@ -47,6 +50,8 @@ MAX_TICK_PERIOD = 0.1
 TICK_BUDGET = 0.02
 """Wall time [s] of publishing allowed per tick (bounds the latency of services and
 parameter calls, which run between ticks in the same executor)."""
+COST_WINDOW = 16
+"""Ticks over which the least cost per sample is taken (:meth:`SampleSchedule.record_tick`)."""
 FIRST_BURST = 100
 """Samples per tick before the first cost measurement (a conservative start)."""
 STAMP_RESOLUTION = 1e-9
@@ -89,14 +94,16 @@ class SampleSchedule:
         self.anchor: Optional[Tuple[float, float]] = None
         """(wall [s], sim [s]) pair that maps wall time to sim time; None until the next tick."""
         self.cost = 0.0
-        """Smoothed wall time [s] of one published sample or impact (0: not measured yet)."""
+        """Wall time [s] of one published sample or impact: the least of the last COST_WINDOW
+        ticks (0: not measured yet)."""
+        self._costs: Deque[float] = deque(maxlen=COST_WINDOW)
 
     def record_tick(self, units: int, seconds: float) -> None:
         """Learn the cost of a tick that published ``units`` samples + impacts in ``seconds``."""
         if units <= 0 or not math.isfinite(seconds) or seconds < 0.0:
             return
-        cost = seconds / units
-        self.cost = cost if self.cost == 0.0 else 0.7 * self.cost + 0.3 * cost
+        self._costs.append(seconds / units)
+        self.cost = min(self._costs)
 
     def burst(self) -> int:
         """Return the samples allowed in one tick: burst_limit, within TICK_BUDGET of wall."""

@@ -169,15 +169,16 @@ class SimulatorNode(Node):
         """Publish the samples and impacts due now (see the module docstring)."""
         if not self._advancing():
             return
-        start = time.monotonic()
-        due = self._schedule.target(start, self._sim_time, self._until_next_tick)
+        due = self._schedule.target(time.monotonic(), self._sim_time, self._until_next_tick)
         if due is not None:
             k0, steps0 = self._schedule.next_k, self._sim.step_index
+            wall0 = time.monotonic()
             self._advance(*due)
-            # Wall cost per sample/impact: bounds the next ticks (SampleSchedule.burst).
+            # Wall cost per sample/impact: bounds the next ticks to
+            # SampleSchedule.TICK_BUDGET (SampleSchedule.burst).
             self._schedule.record_tick(
                 self._schedule.next_k - k0 + self._sim.step_index - steps0,
-                time.monotonic() - start)
+                time.monotonic() - wall0)
 
     def _advance(self, t_target: float, target_k: int) -> None:
         """Publish grid samples k <= target_k and impacts up to sim time t_target [s]."""
