@@ -522,3 +522,20 @@ def test_simulator_answers_within_100_ms(params):
         # Median: one call can meet a scheduler hiccup of the shared 2-core machine.
         assert sorted(latencies)[len(latencies) // 2] < 0.1, (latencies, os.getloadavg())
         assert 'Traceback' not in proc.stderr
+
+
+def test_schedule_bounds_ticks_at_extreme_rates():
+    """1e-300 rates give a finite timer period; bursts fit TICK_BUDGET; one spike is ignored."""
+    from rimless_ros.ros import sample_schedule as ss
+    for rate, rtf in ((1e-300, 1.0), (100.0, 1e-300), (1e-300, 1e-300), (1e4, 1e6)):
+        period = ss.SampleSchedule(rate, rtf, 10).tick_period()
+        assert ss.TICK_PERIOD <= period <= ss.MAX_TICK_PERIOD
+    s = ss.SampleSchedule(1e4, 0.0, 100000)
+    assert s.burst() == ss.FIRST_BURST  # before any measurement
+    s.record_tick(100, 100 * 20e-6)  # 20 us per sample
+    assert s.burst() == int(ss.TICK_BUDGET / (100 * 20e-6 / 100))
+    s.record_tick(1, 0.5)  # one descheduled tick
+    assert s.burst() == int(ss.TICK_BUDGET / (100 * 20e-6 / 100))
+    assert ss.SampleSchedule(1e4, 0.0, 10).burst() == 10  # the default is untouched
+    s.record_tick(1, 1e9)
+    assert s.burst() >= 1
