@@ -173,8 +173,8 @@ def test_wheel_geometry_on_the_slope(linear_run):
     np.testing.assert_allclose(hubs[:, 0], foot_x + ell * np.sin(samples['theta']), **tol)
     np.testing.assert_allclose(-hubs[:, 1], foot_z + ell * np.cos(samples['theta']), **tol)
     # The stance foot is on the ground line through the initial foot at slope phi.
-    _, ground = rrd.latest('/world/ground', 'LineStrips2D:strips')
-    line = np.array(ground[-1][0])
+    # The ground is static geometry (issue 9: logged once, not at every impact).
+    line = np.array(rrd.static_value('/world/ground', 'LineStrips2D:strips')[0])
     direction = line[-1] - line[0]
     normal = np.array([-direction[1], direction[0]]) / np.hypot(*direction)
     assert np.max(np.abs((feet - line[0]) @ normal)) < tol['atol']
@@ -214,8 +214,8 @@ def test_parameter_change_event_and_ground_vertex(tmp_path):
     logger.close()
     rrd = read_rrd(path)
     assert any('phi 0.1 -> 0.15' in t for t in text_log(rrd))
-    _, ground = rrd.latest('/world/ground', 'LineStrips2D:strips')
-    assert len(ground[-1][0]) == 4  # uphill end, first foot, foot where phi changed, end
+    ground = rrd.static_value('/world/ground', 'LineStrips2D:strips')  # static (issue 9)
+    assert len(ground[0]) == 4  # uphill end, first foot, foot where phi changed, end
 
 
 def test_bad_mode_and_targets(tmp_path):

@@ -1,9 +1,12 @@
 """
-``rimless figures --rrd paper.rrd [--png DIR]``: the paper's figures as a Rerun recording.
+``rimless figures [--out DIR] [--rrd paper.rrd [--png DIR]]``: the paper's figures.
 
-The figures themselves are :mod:`rimless_ros.visualization.paper_recording`
-(imported when the command runs); this module checks the options (one-line
-errors, exit status 2) and writes the recording and the screenshots.
+``--out DIR`` writes the static matplotlib figures (PDF/SVG/PNG and their
+data, :mod:`rimless_ros.visualization.paper_figures`); ``--rrd`` the Rerun
+recording (:mod:`rimless_ros.visualization.paper_recording`), one tab per
+figure; at least one of them is required.  The modules are imported when
+the command runs; this module checks the options (one-line errors, exit
+status 2) and writes the outputs and the screenshots.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ from rimless_ros.core.params import WheelParams
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Add the ``rimless figures`` options."""
-    parser.add_argument('--rrd', required=True, help='output .rrd recording')
+    """Add the ``rimless figures`` options (matplotlib ``--out`` and Rerun ``--rrd``)."""
+    from rimless_ros.visualization import paper_figures
+    paper_figures.configure_parser(parser, required=False)
+    parser.add_argument('--rrd', default=None, help='output .rrd recording (one tab per figure)')
     parser.add_argument('--png', default=None, metavar='DIR',
                         help='also write one headless screenshot per figure into DIR')
     parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
@@ -37,6 +42,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
+    if args.out is None and args.rrd is None:
+        raise UsageError('give --out DIR (matplotlib figures) and/or --rrd FILE.rrd '
+                         '(Rerun recording)')
+    if args.rrd is None:
+        if args.png is not None:
+            raise UsageError('--png needs --rrd (it screenshots the Rerun recording)')
+        from rimless_ros.visualization import paper_figures
+        return paper_figures.run(args)
     from rimless_ros.visualization.paper_recording import (check_unshare, FIGURES, screenshot,
                                                            ScreenshotError, write_recording)
     from rimless_ros.visualization.rerun_io import check_rrd_path, RecordingPathError
@@ -72,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
             check_unshare()
         except ScreenshotError as exc:
             raise UsageError(str(exc)) from None
+    if args.out is not None:
+        from rimless_ros.visualization import paper_figures
+        paper_figures.run(args)
     try:
         write_recording(rrd, params, args.steps, args.grid)
     except (RecordingPathError, OSError) as exc:

@@ -19,9 +19,13 @@ Entities (x horizontal downhill, z up; Rerun's 2D views point y down, so the
   the wheel.  The stance foot
   moves only at impacts (:func:`rimless_ros.core.hybrid.next_foot`); the hub is
   foot + l (sin(theta), cos(theta)); spoke k points from the hub along
-  -(sin(theta - k alpha), cos(theta - k alpha)), k = 0..n-1, n = round(2 pi /
-  alpha), k = 0 is the stance leg; ``marker_spoke`` is the body-fixed spoke
-  at wheel rotation theta + wheel_offset, so the rolling is visible;
+  -(sin(theta - k alpha), cos(theta - k alpha)) for n = floor(2 pi / alpha)
+  integers k around the stance leg k = 0; ``marker_spoke`` is the drawn
+  spoke nearest the body-fixed rotation theta + wheel_offset, so the rolling
+  is visible; ``/world/wheel/gap`` the remainder gap of a non-integer
+  2 pi / alpha (:mod:`~rimless_ros.visualization.wheel_geometry`);
+  ``/world/ground`` is static (re-logged only when phi or l changes, or
+  when the wheel nears its end);
 * ``/phase/trajectory``: (theta, theta_dot / omega) trail (paper's Fig. 3);
 * ``/plots/angle/{theta,theta_dot}``, ``/plots/energy/{kinetic,potential,
   linearized,nonlinear}``: time series; linearized is E(x) of eq. (3.03),
@@ -30,8 +34,14 @@ Entities (x horizontal downhill, z up; Rerun's 2D views point y down, so the
   step (Fig. 5; Rerun has no log axis, so the value is log10 of the
   magnitude in rad/s), ``/stability/gain/{r_bar,q_bar,eigenvalue}/{estimate,
   secant,theory}`` (eqs. 2.14, 4.12, 4.13: cos(alpha), cos(alpha),
-  cos^2(alpha)), ``/stability/period/{measured,theory}`` (T*, eq. 6.01 or the
-  exact nonlinear period);
+  cos^2(alpha)), ``/stability/residual/{r_bar,q_bar,eigenvalue}``: log10
+  |estimate - theory| (no point where it is exactly 0),
+  ``/stability/impact/theta_dot_{minus,plus}[_eq]``: measured impact rates
+  and theta_dot^-_eq, theta_dot^+_eq (eqs. 2.12-2.13),
+  ``/stability/period/{measured,theory}``: the theory line is the period of
+  the simulated model, labelled as such (linear T*, eq. 6.01, or the
+  nonlinear exact period); a nonlinear run also shows the paper's linear
+  T* as ``/stability/period/linear_t_star``;
 * ``/events``: text log of parameter changes, gait status, lost steps (gaps)
   and analysis events.
 
@@ -42,7 +52,9 @@ buffer :mod:`~rimless_ros.visualization.sample_buffer`, the .rrd/URL targets
 :mod:`~rimless_ros.visualization.rerun_io`; this module sends the entities.
 
 Joint states are buffered in numpy arrays and sent in batches with
-:meth:`rerun.RecordingStream.send_columns` (a few microseconds per sample
+:meth:`rerun.RecordingStream.send_columns`, and so are the impact-rate
+entities (:class:`~rimless_ros.visualization.sample_buffer.RowBuffer`: no
+``rr.log`` per impact, except text events) (a few microseconds per sample
 amortized, see ``bench/bench_rerun.py``; in grpc mode also at least every
 :data:`GRPC_MAX_LATENCY` s).  Each sample is drawn with the foot of the
 stance it belongs to, looked up by its time among the impacts; an impact
@@ -72,13 +84,16 @@ import rerun as rr
 from rimless_ros.core.params import WheelParams
 from rimless_ros.core.pipeline import params_from_status
 from rimless_ros.core.step_analysis import Theory
-from rimless_ros.visualization.blueprint import default_blueprint, log_styles
-from rimless_ros.visualization.rerun_io import (check_grpc_url, check_rrd_path, log_scalar,
+from rimless_ros.visualization import style
+from rimless_ros.visualization.blueprint import (default_blueprint, log_phase_axes,
+                                                 log_styles, TABS)
+from rimless_ros.visualization.rerun_io import (check_grpc_url, check_rrd_path,
                                                 save_recording, strips_array)
-from rimless_ros.visualization.sample_buffer import SampleBuffer
-from rimless_ros.visualization.wheel_geometry import (ENERGY_ALIASES, ENERGY_KEYS, leg_strips,
-                                                      spoke_runs, spoke_strips, StanceTrack,
-                                                      to_view, wheel_geometry)
+from rimless_ros.visualization.sample_buffer import RowBuffer, SampleBuffer
+from rimless_ros.visualization.wheel_geometry import (ENERGY_ALIASES, ENERGY_KEYS, gap_arc,
+                                                      GROUND_REACH, leg_strips, spoke_runs,
+                                                      spoke_strips, StanceTrack, to_view,
+                                                      wheel_geometry)
 
 MODES = ('off', 'file', 'grpc')
 DEFAULT_BATCH_SIZE = 2048
@@ -88,6 +103,11 @@ GRPC_MAX_LATENCY = 0.1
 """Longest wall time [s] a joint-state sample waits in the buffer in grpc mode."""
 RESEND_WINDOW = 1024
 """Samples kept after sending, to redraw them when an impact record arrives late."""
+MAX_ROWS = 4096
+"""Impact-rate rows buffered before they are sent (without waiting for joint states)."""
+GROUND_AHEAD = 3.0 * GROUND_REACH
+"""The static slope is drawn this many leg lengths ahead of the foot; it is
+re-logged when the foot comes within GROUND_REACH leg lengths of its end."""
 
 LEVELS = {'walking': 'INFO', 'at_rest': 'WARN', 'flight': 'ERROR'}
 """Text-log level of each gait status word."""
@@ -113,18 +133,24 @@ class RerunLogger:
         Optional parameters and stance model of the first stance, so that the
         wheel is drawn before the first impact arrives (otherwise taken from
         :meth:`log_status` or the first impact).
+    active_tab:
+        Tab of the layout shown first, one of
+        :data:`rimless_ros.visualization.blueprint.TABS` (``'walk'``).
 
     """
 
     def __init__(self, mode: str = 'file', target: Optional[str] = None,
                  application_id: str = 'rimless_ros', recording_id: Optional[str] = None,
                  batch_size: int = DEFAULT_BATCH_SIZE, params: Optional[WheelParams] = None,
-                 model: str = 'nonlinear') -> None:
+                 model: str = 'nonlinear', active_tab: str = 'walk') -> None:
         """Open the recording (see the class docstring); raise ValueError on bad input."""
         if mode not in MODES:
             raise ValueError(f'rerun mode must be one of {" | ".join(MODES)}, got {mode!r}')
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f'batch_size must be an integer >= 1, got {batch_size!r}')
+        if active_tab not in TABS:
+            raise ValueError(f'active_tab must be one of {" | ".join(TABS)}, got {active_tab!r}')
+        self.active_tab = active_tab
         self.mode = mode
         self.batch_size = batch_size
         # A live viewer should not wait for a full batch: flush at least every
@@ -139,7 +165,7 @@ class RerunLogger:
         self.target = target
         rec = rr.RecordingStream(application_id, recording_id=recording_id,
                                  make_default=False, make_thread_default=False)
-        blueprint = default_blueprint(params, model)
+        blueprint = default_blueprint(params, model, active_tab=active_tab)
         if mode == 'file':
             save_recording(rec, target, blueprint)
         else:
@@ -147,6 +173,9 @@ class RerunLogger:
         rec.set_log_time_enabled(False)
         self._rec = rec
         self._buffer = SampleBuffer(batch_size)
+        self._rows = RowBuffer()
+        self._theories: Dict[tuple, Theory] = {}
+        self._ground_key: Optional[tuple] = None
         self._track = StanceTrack()
         self._last_time = 0.0
         self._last_sent: Optional[Dict[str, np.ndarray]] = None
@@ -174,10 +203,20 @@ class RerunLogger:
         if self._blueprint_params is None and self._rec is not None:
             # First parameters known: resend the layout with ranges from theory.
             self._blueprint_params = params
-            self._rec.send_blueprint(default_blueprint(params, model), make_active=True,
-                                     make_default=True)
+            self._rec.send_blueprint(default_blueprint(params, model,
+                                                       active_tab=self.active_tab),
+                                     make_active=True, make_default=True)
+        if self._rec is not None:
+            log_phase_axes(self._rec, params, model)
         self._track.start(params, model, t0, step)
-        self._log_ground(t0, step)
+        self._ground_key = None
+        self._log_ground()
+        if self._rec is not None:
+            # The theory line of the period is the simulated model's: label it so.
+            name, color = style.PERIOD_THEORY[model if model in style.PERIOD_THEORY
+                                              else 'nonlinear']
+            self._rec.log('stability/period/theory',
+                          rr.SeriesLines(names=name, colors=color, widths=1.5), static=True)
 
     @property
     def recording(self) -> Optional[rr.RecordingStream]:
@@ -251,20 +290,23 @@ class RerunLogger:
         # Buffered samples find their stance by time, so no flush is needed here.
         self._track.impact(impact, params, params_next, model)
         self._params = params_next
-        rec.set_time('sim_time', duration=self._time_or_last(impact.time))
-        rec.set_time('step', sequence=impact.step)
-        self._log_ground(impact.time, impact.step)
-        self._log_hub_path()
+        t = self._time_or_last(impact.time)
+        self._log_ground()
+        path = self._track.hub_path()
+        if path is not None:
+            self._rows.add('world/hub_path', t, impact.step, path)
         if (params_next.alpha, params_next.phi) != (params.alpha, params.phi):
+            # Short lines: the text view shows them whole.
             self.log_event(impact.time, (
-                f'step {impact.step}: parameters changed alpha {params.alpha:.6g} -> '
-                f'{params_next.alpha:.6g} rad, phi {params.phi:.6g} -> '
-                f'{params_next.phi:.6g} rad'), 'INFO')
+                f'step {impact.step}: alpha {params.alpha:.6g} -> {params_next.alpha:.6g}, '
+                f'phi {params.phi:.6g} -> {params_next.phi:.6g} rad'), 'INFO')
         if impact.direction != 'forward':
             self.log_event(impact.time, f'step {impact.step}: backward impact', 'WARN')
-        self._log_impact_scalars(record, analysis)
+        self._log_impact_scalars(record, analysis, t)
         if self._last_sent is not None and self._last_sent['t'][-1] >= impact.time:
             self._resend_after(impact.time)
+        if len(self._rows) >= MAX_ROWS or self._latency_due():
+            self.flush()
 
     def log_status(self, t: float, status: Dict[str, Any]) -> None:
         """
@@ -317,10 +359,13 @@ class RerunLogger:
         return self._last_time
 
     def flush(self) -> None:
-        """Send the buffered joint states now."""
-        if self._rec is None or self.closed or not len(self._buffer):
+        """Send the buffered joint states and impact-rate rows now."""
+        if self._rec is None or self.closed:
             return
-        self._send_batch(self._buffer.drain())
+        if len(self._buffer):
+            self._send_batch(self._buffer.drain())
+        else:
+            self._send_rows()
 
     def close(self) -> None:
         """Flush everything and finalize the recording (writes the .rrd footer); idempotent."""
@@ -329,7 +374,6 @@ class RerunLogger:
         if self._rec is not None:
             try:
                 self.flush()
-                self._log_hub_path()
             finally:
                 self.closed = True
                 try:
@@ -360,6 +404,25 @@ class RerunLogger:
         if self.max_latency is not None:
             self._last_flush = time.monotonic()
         self._send_samples(*batch)
+        self._send_rows()
+
+    def _send_rows(self) -> None:
+        """Send the buffered impact-rate rows, one ``send_columns`` per entity."""
+        if not len(self._rows):
+            return
+        rec = self._rec
+        assert rec is not None
+        if self.max_latency is not None:
+            self._last_flush = time.monotonic()
+        for entity, (t, steps, values) in self._rows.drain().items():
+            times = [rr.TimeColumn('sim_time', duration=t),
+                     rr.TimeColumn('step', sequence=steps)]
+            if entity == 'world/hub_path':
+                columns = rr.LineStrips2D.columns(strips=values).partition(
+                    np.ones(len(values), dtype=np.int32))
+            else:
+                columns = rr.Scalars.columns(scalars=np.asarray(values, dtype=float))
+            rec.send_columns(entity, indexes=times, columns=columns)
 
     def _send_samples(self, t: np.ndarray, theta: np.ndarray, wheel: np.ndarray,
                       theta_dot: np.ndarray, energies: Dict[str, np.ndarray]) -> None:
@@ -425,21 +488,19 @@ class RerunLogger:
         alpha, ell = seg['alpha'][idx], seg['leg_length'][idx]
         runs = spoke_runs(seg['spokes'][idx])
         if len(runs) == 1:
-            self._send_spokes(theta, foot_x, foot_z, alpha, ell, runs[0][2], times)
+            self._send_spokes(theta, wheel, foot_x, foot_z, alpha, ell, runs[0][2], times)
         else:
             steps = seg['step'][idx]
             for lo, hi, n in runs:
                 part = [rr.TimeColumn('sim_time', duration=t[lo:hi]),
                         rr.TimeColumn('step', sequence=steps[lo:hi])]
-                self._send_spokes(theta[lo:hi], foot_x[lo:hi], foot_z[lo:hi], alpha[lo:hi],
-                                  ell[lo:hi], n, part)
-        geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, 1)
+                self._send_spokes(theta[lo:hi], wheel[lo:hi], foot_x[lo:hi], foot_z[lo:hi],
+                                  alpha[lo:hi], ell[lo:hi], n, part)
+        geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, 2)
         hub = to_view(geo['hub_x'], geo['hub_z'])
-        stance, marker = leg_strips(geo)
+        stance, _ = leg_strips(geo)
         rec.send_columns('world/wheel/stance_leg', indexes=times,
                          columns=rr.LineStrips2D.columns(strips=strips_array(stance)))
-        rec.send_columns('world/wheel/marker_spoke', indexes=times,
-                         columns=rr.LineStrips2D.columns(strips=strips_array(marker)))
         rec.send_columns('world/wheel/hub', indexes=times,
                          columns=rr.Points2D.columns(positions=hub))
         # A frame at the hub: the close-up view uses it as its origin, so it
@@ -449,14 +510,25 @@ class RerunLogger:
         rec.send_columns('world/wheel/foot', indexes=times,
                          columns=rr.Points2D.columns(positions=to_view(foot_x, foot_z)))
 
-    def _send_spokes(self, theta: np.ndarray, foot_x: np.ndarray, foot_z: np.ndarray,
-                     alpha: np.ndarray, ell: np.ndarray, n: int, times: List[Any]) -> None:
-        """Send the n spokes of samples that share one spoke count n."""
+    def _send_spokes(self, theta: np.ndarray, wheel: np.ndarray, foot_x: np.ndarray,
+                     foot_z: np.ndarray, alpha: np.ndarray, ell: np.ndarray, n: int,
+                     times: List[Any]) -> None:
+        """Send the n spokes, the marker spoke and the remainder gap of samples with n spokes."""
         rec = self._rec
         assert rec is not None
-        geo = wheel_geometry(theta, theta, foot_x, foot_z, alpha, ell, n)
+        geo = wheel_geometry(theta, wheel, foot_x, foot_z, alpha, ell, n)
         rec.send_columns('world/wheel/spokes', indexes=times, columns=rr.LineStrips2D.columns(
             strips=strips_array(spoke_strips(geo))).partition(np.full(len(theta), n)))
+        _, marker = leg_strips(geo)
+        rec.send_columns('world/wheel/marker_spoke', indexes=times,
+                         columns=rr.LineStrips2D.columns(strips=strips_array(marker)))
+        has_gap = geo['gap'] > alpha * (1.0 + 1e-9)
+        if has_gap.any() or self._gap_drawn:
+            # An empty row clears the arc where 2 pi / alpha is whole again.
+            self._gap_drawn = True
+            rec.send_columns('world/wheel/gap', indexes=times, columns=rr.LineStrips2D.columns(
+                strips=strips_array(gap_arc(geo, ell)[has_gap])).partition(
+                    has_gap.astype(np.int32)))
 
     def _resend_after(self, t_impact: float) -> None:
         """Re-send the wheel of already-sent samples later than a late impact."""
@@ -469,51 +541,85 @@ class RerunLogger:
         times = [rr.TimeColumn('sim_time', duration=t), rr.TimeColumn('step', sequence=steps)]
         self._send_wheel(t, last['theta'][keep], last['wheel'][keep], idx, times)
 
-    def _log_hub_path(self) -> None:
-        path = self._track.hub_path() if self._rec is not None else None
-        if path is not None:
-            self._rec.log('world/hub_path', rr.LineStrips2D([path]))
+    _gap_drawn = False
 
-    def _log_ground(self, t: float, step: int) -> None:
-        """Log the slope as a polyline through the feet where phi (or l) changed."""
+    def _log_ground(self) -> None:
+        """
+        Log the slope (static) as a polyline through the feet where phi (or l) changed.
+
+        It reaches :data:`GROUND_AHEAD` leg lengths ahead of the foot and is
+        re-logged only when phi or l changed (a new vertex) or the foot came
+        within :data:`~rimless_ros.visualization.wheel_geometry.GROUND_REACH`
+        leg lengths of its end: static geometry, not one row per impact.
+        """
         rec = self._rec
-        assert rec is not None
-        line = self._track.ground_polyline()
+        track = self._track
+        if rec is None or not track:
+            return
+        seg = track.last
+        ell = seg.params.leg_length
+        key = self._ground_key
+        if key is not None and key[0] == len(track.ground) and (
+                math.hypot(key[1] - seg.foot_x, key[2] - seg.foot_z) > GROUND_REACH * ell):
+            return
+        line = track.ground_polyline(GROUND_AHEAD)
         if line is None:
             return
-        rec.set_time('sim_time', duration=float(t))
-        rec.set_time('step', sequence=int(step))
-        rec.log('world/ground', rr.LineStrips2D([line]))
+        end_x, end_z = float(line[-1, 0]), -float(line[-1, 1])
+        self._ground_key = (len(track.ground), end_x, end_z)
+        rec.log('world/ground', rr.LineStrips2D([line]), static=True)
 
-    def _log_impact_scalars(self, record: Any, analysis: Any) -> None:
-        rec = self._rec
-        assert rec is not None
+    def _theory(self, params: WheelParams, model: str) -> Theory:
+        """Return :meth:`Theory.of` (cached: it is the same for every impact of a gait)."""
+        key = (params.alpha, params.phi, params.mass, params.leg_length, params.gravity, model)
+        th = self._theories.get(key)
+        if th is None:
+            if len(self._theories) > 64:
+                self._theories.clear()
+            th = self._theories[key] = Theory.of(params, model)
+        return th
+
+    def _log_impact_scalars(self, record: Any, analysis: Any, t: float) -> None:
         impact = record.impact
-        rec.log('stability/impact/theta_dot_minus', rr.Scalars(impact.theta_dot_minus))
-        rec.log('stability/impact/theta_dot_plus', rr.Scalars(impact.theta_dot_plus))
-        rec.log('stability/period/measured', rr.Scalars(impact.period))
+        step = impact.step
+
+        def add(path: str, value: Any) -> None:
+            # None / not finite = no point (e.g. no steady gait: no misleading line).
+            if value is not None and math.isfinite(float(value)):
+                self._rows.add(path, t, step, float(value))
+        add('stability/impact/theta_dot_minus', impact.theta_dot_minus)
+        add('stability/impact/theta_dot_plus', impact.theta_dot_plus)
+        add('stability/period/measured', impact.period)
+        th = self._theory(record.params, record.model)
+        add('stability/impact/theta_dot_minus_eq', th.theta_dot_minus_eq)
+        add('stability/impact/theta_dot_plus_eq', th.theta_dot_plus_eq)
+        if record.model != 'linear':
+            add('stability/period/linear_t_star', self._theory(record.params, 'linear').t_star)
         a = analysis
         if a is None:
             # No analysis (a caller without the pipeline): the closed forms of
             # the stance that ended, None where the model has no gait.
-            th = Theory.of(record.params, record.model)
             lines = (th.r_bar, th.q_bar, th.eigenvalue, th.t_star)
         else:
             lines = (a.r_bar_theory, a.q_bar_theory, a.eigenvalue_theory, a.t_star)
-        # None = no steady gait: no theory line rather than a misleading one.
         for path, value in zip(('stability/gain/r_bar/theory', 'stability/gain/q_bar/theory',
                                 'stability/gain/eigenvalue/theory', 'stability/period/theory'),
                                lines):
-            log_scalar(rec, path, value)
+            add(path, value)
         if a is None:
             return
-        for name in ('r_bar', 'q_bar', 'eigenvalue'):
-            log_scalar(rec, f'stability/gain/{name}/estimate', getattr(a, f'{name}_est', None))
-            log_scalar(rec, f'stability/gain/{name}/secant', getattr(a, f'{name}_secant', None))
+        for name, theory_value in zip(('r_bar', 'q_bar', 'eigenvalue'), lines):
+            est = getattr(a, f'{name}_est', None)
+            add(f'stability/gain/{name}/estimate', est)
+            add(f'stability/gain/{name}/secant', getattr(a, f'{name}_secant', None))
+            if est is not None and theory_value is not None:
+                residual = abs(float(est) - float(theory_value))
+                if math.isfinite(residual) and residual > 0.0:
+                    add(f'stability/residual/{name}', math.log10(residual))
         for side in ('minus', 'plus'):
             err = getattr(a, f'step_error_{side}', None)
             if err is not None and math.isfinite(err) and err != 0.0:
-                rec.log(f'stability/step_error/{side}', rr.Scalars(math.log10(abs(err))))
+                add(f'stability/step_error/{side}', math.log10(abs(err)))
         # analysis.events (segment starts, gaps = lost steps, resets) are logged
         # by the caller through log_event (rimless_ros.core.pipeline), not twice here.
 

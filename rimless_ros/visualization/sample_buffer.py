@@ -98,3 +98,42 @@ class SampleBuffer:
             col[:n] = np.nan
         t, theta, wheel, theta_dot = (col[:n].copy() for col in self._cols)
         return t, theta, wheel, theta_dot, energies
+
+
+class RowBuffer:
+    """
+    Impact-rate rows (one per impact) of many entities, sent as columns at each flush.
+
+    ``add(entity, t, step, value)`` appends one row; :meth:`drain` returns
+    ``{entity: (t [s], step, values)}`` with arrays and empties the buffer,
+    so that the logger sends each entity with one ``send_columns`` instead
+    of one ``rr.log`` per impact (``bench/bench_rerun.py``, replay row).
+    Values are scalars or equal-shaped arrays per entity (e.g. strips).
+    """
+
+    def __init__(self) -> None:
+        """Start empty."""
+        self._rows: Dict[str, Tuple[list, list, list]] = {}
+        self.count = 0
+
+    def __len__(self) -> int:
+        """Return the number of buffered rows (all entities)."""
+        return self.count
+
+    def add(self, entity: str, t: float, step: int, value: Any) -> None:
+        """Append one row of ``entity`` at sim time ``t`` [s] and step ``step``."""
+        rows = self._rows.get(entity)
+        if rows is None:
+            rows = self._rows[entity] = ([], [], [])
+        rows[0].append(t)
+        rows[1].append(step)
+        rows[2].append(value)
+        self.count += 1
+
+    def drain(self) -> Dict[str, Tuple[np.ndarray, np.ndarray, list]]:
+        """Return and forget the buffered rows by entity (values as a list)."""
+        out = {entity: (np.asarray(t, dtype=float), np.asarray(step, dtype=np.int64), values)
+               for entity, (t, step, values) in self._rows.items()}
+        self._rows = {}
+        self.count = 0
+        return out

@@ -4,9 +4,23 @@ Where the wheel is: spokes, hub, feet and slope of a walking rimless wheel (pure
 World coordinates: x horizontal downhill, z up [m].  The stance foot moves
 only at impacts (:func:`rimless_ros.core.hybrid.next_foot`); the hub is
 foot + l (sin(theta), cos(theta)); spoke k points from the hub along
--(sin(theta - k alpha), cos(theta - k alpha)), k = 0..n-1, n = round(2 pi /
-alpha) (:func:`spoke_count`), k = 0 is the stance leg; the marker spoke is
-body-fixed at the wheel rotation, so the rolling is visible.
+-(sin(theta - k alpha), cos(theta - k alpha)) for the n = floor(2 pi / alpha)
+integers k of :func:`spoke_indices` (k = 0 the stance leg, k = 1 the next
+stance leg in front, k = -1 the leg behind); the marker spoke is the drawn
+spoke nearest to the body-fixed wheel rotation, so the rolling is visible.
+
+Honest drawing of any alpha: the hybrid model turns the wheel by exactly
+alpha per step (theta^- - theta^+ = alpha, eq. 2.10), so every drawn spoke
+is a multiple of alpha from the stance leg.  When 2 pi / alpha is not a
+whole number, n alpha < 2 pi leaves a remainder r = 2 pi - n alpha
+(0 < r < alpha): the gap between spoke k_max and spoke k_min (at the top,
+opposite the stance foot) is alpha + r instead of alpha, and
+:func:`gap_arc` draws that gap as an arc so that it reads as a remainder and
+not as a missing spoke.  After an alpha change mid-run the wheel is
+redrawn with the new alpha: the body-fixed rotation (theta + the sum of
+the earlier stances' alphas) is then not a multiple of the new alpha, so
+the marker is put on the drawn spoke nearest to it (:func:`marker_index`),
+and from there it rolls back by one spoke per step as before.
 
 :class:`StanceTrack` remembers the stances seen so far (start time, foot,
 parameters), finds the stance of each sample by its time and computes the
@@ -50,9 +64,48 @@ def to_view(x: Any, z: Any) -> np.ndarray:
     return np.stack([np.asarray(x, dtype=float), -np.asarray(z, dtype=float)], axis=-1)
 
 
+SPOKE_TOLERANCE = 1e-9
+"""2 pi / alpha within this of an integer counts as a whole number of spokes."""
+
+
 def spoke_count(alpha: float) -> int:
-    """Return the number of drawn spokes n = round(2 pi / alpha) (at least 2)."""
-    return max(2, int(round(2.0 * math.pi / alpha)))
+    """Return the number of drawn spokes n = floor(2 pi / alpha) (at least 2)."""
+    return max(2, int(math.floor(2.0 * math.pi / alpha + SPOKE_TOLERANCE)))
+
+
+def spoke_indices(n: int) -> np.ndarray:
+    """
+    Return the n spoke numbers k (spoke k at angle theta - k alpha), stance leg first.
+
+    k runs over -m .. n - 1 - m with m = (n - 1) // 2, ordered 0, 1, ..,
+    n - 1 - m, -m, .., -1: the legs next to the stance leg (k = +-1) are
+    always drawn, and the remainder gap of a non-integer 2 pi / alpha falls
+    at the top, between k = n - 1 - m and k = -m.
+    """
+    m = (n - 1) // 2
+    return (np.arange(n) + m) % n - m
+
+
+def remainder(alpha: Any, n: Any) -> np.ndarray:
+    """Return the remainder angle r = 2 pi - n alpha [rad] (0 for a whole number of spokes)."""
+    r = 2.0 * math.pi - np.asarray(n, dtype=float) * np.asarray(alpha, dtype=float)
+    return np.where(np.abs(r) < SPOKE_TOLERANCE * 2.0 * math.pi, 0.0, r)
+
+
+def marker_index(theta: Any, wheel_rotation: Any, alpha: Any, n: int) -> np.ndarray:
+    """
+    Return the spoke number k of the marker spoke (one of :func:`spoke_indices`).
+
+    The body-fixed rotation is theta + offset with offset = the sum of the
+    earlier stances' alphas (:attr:`rimless_ros.core.hybrid.Stance.wheel_offset`),
+    i.e. the marker spoke is at theta - k alpha with k = -offset / alpha,
+    rounded (exact while alpha is constant; the nearest drawn spoke after
+    an alpha change) and wrapped into the drawn range.
+    """
+    offset = np.asarray(wheel_rotation, dtype=float) - np.asarray(theta, dtype=float)
+    k = np.rint(-offset / np.asarray(alpha, dtype=float)).astype(np.int64)
+    m = (n - 1) // 2
+    return (k + m) % n - m
 
 
 def wheel_geometry(theta: np.ndarray, wheel_rotation: np.ndarray, foot_x: np.ndarray,
@@ -62,23 +115,53 @@ def wheel_geometry(theta: np.ndarray, wheel_rotation: np.ndarray, foot_x: np.nda
     Return hub, spoke ends and marker spoke of the wheel, in world coordinates [m].
 
     hub = foot + l (sin(theta), cos(theta)); spoke k ends at
-    hub - l (sin(theta - k alpha), cos(theta - k alpha)), k = 0..n-1 (k = 0
-    is the stance leg, ending at the foot); the marker spoke is body-fixed at
-    angle ``wheel_rotation`` from the downward vertical.  All inputs are
-    arrays of one length (one value per sample).
+    hub - l (sin(theta - k alpha), cos(theta - k alpha)) for k in
+    :func:`spoke_indices` (column 0 is k = 0, the stance leg, ending at the
+    foot); the marker spoke is spoke :func:`marker_index` (``mark_k``), so it
+    always coincides with one drawn spoke.  ``gap_start`` is the angle of the
+    spoke before the remainder gap and ``gap`` its width alpha + r [rad]
+    (see :func:`remainder`).  All inputs are arrays of one length (one value
+    per sample).
     """
     theta = np.asarray(theta, dtype=float)
     hub_x = foot_x + leg_length * np.sin(theta)
     hub_z = foot_z + leg_length * np.cos(theta)
-    k = np.arange(n, dtype=float)
-    angles = theta[:, None] - k[None, :] * np.asarray(alpha, dtype=float).reshape(-1, 1)
+    alpha = np.broadcast_to(np.asarray(alpha, dtype=float), theta.shape)
+    k = spoke_indices(n).astype(float)
+    angles = theta[:, None] - k[None, :] * alpha.reshape(-1, 1)
     ell = np.asarray(leg_length, dtype=float).reshape(-1, 1)
     end_x = hub_x[:, None] - ell * np.sin(angles)
     end_z = hub_z[:, None] - ell * np.cos(angles)
-    mark_x = hub_x - leg_length * np.sin(wheel_rotation)
-    mark_z = hub_z - leg_length * np.cos(wheel_rotation)
+    mark_k = marker_index(theta, wheel_rotation, alpha, n)
+    mark_angle = theta - mark_k * alpha
+    mark_x = hub_x - leg_length * np.sin(mark_angle)
+    mark_z = hub_z - leg_length * np.cos(mark_angle)
+    k_max = n - 1 - (n - 1) // 2
     return {'hub_x': hub_x, 'hub_z': hub_z, 'end_x': end_x, 'end_z': end_z,
-            'mark_x': mark_x, 'mark_z': mark_z}
+            'mark_x': mark_x, 'mark_z': mark_z, 'mark_k': mark_k, 'angles': angles,
+            'gap_start': theta - k_max * alpha, 'gap': alpha + remainder(alpha, n)}
+
+
+GAP_RADIUS = 0.45
+"""Radius of the remainder-gap arc, in leg lengths."""
+
+GAP_POINTS = 9
+"""Points of the remainder-gap arc."""
+
+
+def gap_arc(geo: Dict[str, np.ndarray], leg_length: Any) -> np.ndarray:
+    """
+    Return the remainder gap of :func:`wheel_geometry` as view polylines (rows, GAP_POINTS, 2).
+
+    An arc of radius :data:`GAP_RADIUS` l about the hub from the spoke before
+    the gap over the gap width alpha + r (drawn only when r > 0).
+    """
+    s = np.linspace(0.0, 1.0, GAP_POINTS)
+    angle = geo['gap_start'][:, None] - s[None, :] * geo['gap'][:, None]
+    radius = GAP_RADIUS * np.asarray(leg_length, dtype=float).reshape(-1, 1)
+    x = geo['hub_x'][:, None] - radius * np.sin(angle)
+    z = geo['hub_z'][:, None] - radius * np.cos(angle)
+    return to_view(x, z)
 
 
 def spoke_strips(geo: Dict[str, np.ndarray]) -> np.ndarray:
@@ -103,7 +186,7 @@ def spoke_runs(counts: np.ndarray) -> List[Tuple[int, int, int]]:
     Return (first, end, n) of the runs of samples that share one spoke count n.
 
     ``counts``: the spoke count of each sample (``StanceTrack.table()['spokes']``
-    indexed by stance).  n = round(2 pi / alpha) follows alpha, so each run
+    indexed by stance).  n = floor(2 pi / alpha) follows alpha, so each run
     (the stances between alpha changes) is drawn with its own n.
     """
     counts = np.asarray(counts)
@@ -193,18 +276,19 @@ class StanceTrack:
         """Return the hub arcs of the recent stances as one view polyline (None: no arc)."""
         return np.concatenate(self.hub_arcs) if self.hub_arcs else None
 
-    def ground_polyline(self) -> Optional[np.ndarray]:
+    def ground_polyline(self, ahead: float = GROUND_REACH) -> Optional[np.ndarray]:
         """
         Return the slope as a view polyline through the feet where phi (or l) changed.
 
         It reaches :data:`GROUND_REACH` leg lengths before the first foot and
-        beyond the current one.  None before the first stance.
+        ``ahead`` leg lengths beyond the current one.  None before the first stance.
         """
         if not self.ground or not self.stances:
             return None
-        reach = GROUND_REACH * self.last.params.leg_length
+        ell = self.last.params.leg_length
+        back, reach = GROUND_REACH * ell, ahead * ell
         x0, z0, phi0 = self.ground[0]
-        pts = [(x0 - reach * math.cos(phi0), z0 + reach * math.sin(phi0))]
+        pts = [(x0 - back * math.cos(phi0), z0 + back * math.sin(phi0))]
         pts += [(x, z) for x, z, _ in self.ground]
         phi = self.ground[-1][2]
         seg = self.last
@@ -228,6 +312,8 @@ class StanceTrack:
             'leg_length': np.array([s.params.leg_length for s in segs]),
             'omega': np.array([s.params.omega for s in segs]),
             'spokes': np.array([spoke_count(s.params.alpha) for s in segs], dtype=np.int64),
+            'remainder': np.array([float(remainder(s.params.alpha, spoke_count(s.params.alpha)))
+                                   for s in segs]),
         }
 
     def energies(self, idx: np.ndarray, theta: np.ndarray,
