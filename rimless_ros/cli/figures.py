@@ -27,7 +27,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     paper_figures.configure_parser(parser, required=False)
     parser.add_argument('--rrd', default=None, help='output .rrd recording (one tab per figure)')
     parser.add_argument('--png', default=None, metavar='DIR',
-                        help='also write one headless screenshot per figure into DIR')
+                        help='also write one headless screenshot per figure (tab) into DIR')
     parser.add_argument('--alpha', type=finite_float, default=math.pi / 6.0,
                         help='angle between legs [rad] (pi/6; the paper does not state it)')
     parser.add_argument('--phi', type=finite_float, default=0.10,
@@ -97,8 +97,8 @@ def run(args: argparse.Namespace) -> int:
     if args.png is None:
         return 0
     with tempfile.TemporaryDirectory(prefix='rimless-figures-') as tmp:
-        jobs = [(name, (name,)) for name in FIGURES] + [('all', FIGURES)]
-        for name, which in jobs:
+        # One screenshot per tab: a recording of that figure alone.
+        for name, which in [(name, (name,)) for name in FIGURES]:
             part = os.path.join(tmp, f'{name}.rrd')
             try:
                 write_recording(part, params, args.steps, args.grid, which,

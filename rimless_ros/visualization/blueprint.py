@@ -27,6 +27,7 @@ from typing import Dict, Optional
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import TextLogColumn, TimelineColumn
 
 from rimless_ros.core import flows
 from rimless_ros.core import theory
@@ -75,8 +76,9 @@ def plot_ranges(params: Optional[WheelParams], model: str = 'nonlinear',
         'impact': (0.0, 1.6 * v_top),
         'residual': (-17.0, 1.0),
         'gain': (0.0, 1.1),
-        'phase_x': (min(params.theta_plus, -0.05) - 0.1, params.theta_minus + 0.1),
-        'phase_y': (-1.15 * v_top / omega - 0.05, 0.05),
+        # Room below and left of the data for the tick labels.
+        'phase_x': (min(params.theta_plus, -0.05) - 0.22, params.theta_minus + 0.1),
+        'phase_y': (-1.15 * v_top / omega - 0.05, 0.16),
     }
     p_max = params.p_max
     k_top = float(theory.kinetic_energy(params, v_top))
@@ -129,7 +131,7 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
                                          y_range=(-1.5 * ell, 1.6 * ell)))
     whole = rrb.Spatial2DView(origin='/world', name='the whole walk', background=white)
     phase = rrb.Spatial2DView(
-        origin='/phase', name='phase portrait: theta [rad] vs theta_dot/omega [-]',
+        origin='/phase', name='phase portrait (Fig. 3)',
         time_ranges=[trail], background=white,
         visual_bounds=rrb.VisualBounds2D(x_range=ranges['phase_x'],
                                          y_range=ranges['phase_y']) if ranges else None)
@@ -137,13 +139,14 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
         rrb.Vertical(wheel, rrb.Horizontal(whole, phase), row_shares=[3, 2]),
         rrb.Vertical(
             series('/plots/angle', 'angles', 'angle', 'RightTop'),
-            series('/plots/energy', 'total energies [J] (Fig. 4)', 'energy_total', 'RightTop',
+            # Autoscaled: a mid-run change moves the energy level.
+            series('/plots/energy', 'total energies [J] (Fig. 4)', 'autoscale', 'RightTop',
                    ['/plots/energy/linearized', '/plots/energy/nonlinear']),
             series('/plots/energy', 'K and P [J]', 'energy_parts', 'RightTop',
                    ['/plots/energy/kinetic', '/plots/energy/potential',
                     '/plots/energy/potential_linearized']),
-            rrb.TextLogView(origin='/events', name='events'),
-            row_shares=[1, 1, 1, 1]),
+            rrb.TextLogView(origin='/events', name='events', columns=EVENT_COLUMNS),
+            row_shares=[1, 1, 1, 1.4]),
         column_shares=[3, 2], name='walk')
     stability = rrb.Vertical(
         rrb.Horizontal(
@@ -155,7 +158,9 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
                    'RightTop')),
         rrb.Horizontal(
             series('/stability/gain', 'gains vs cos(alpha), cos^2(alpha)', 'gain',
-                   'RightBottom', ['/stability/gain/*/estimate', '/stability/gain/*/theory']),
+                   'RightBottom', [f'/stability/gain/{name}/{kind}'
+                                   for name in ('r_bar', 'q_bar', 'eigenvalue')
+                                   for kind in ('estimate', 'theory')]),
             series('/stability/residual', 'log10 |estimate - theory| of the gains',
                    'residual', 'RightTop'),
             series('/stability/period', 'step period vs theory [s]', 'period', 'RightBottom')),
@@ -165,6 +170,13 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
                          rrb.TimePanel(timeline='sim_time', play_state='following',
                                        state='collapsed'),
                          collapse_panels=True)
+
+
+EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
+    timeline_columns=[TimelineColumn('sim_time'), TimelineColumn('step', visible=False)],
+    text_log_columns=[TextLogColumn('LogLevel'), TextLogColumn('Body'),
+                      TextLogColumn('EntityPath', visible=False)])
+"""Events view: sim time, level and text (the entity is always /events)."""
 
 
 def log_phase_axes(rec: rr.RecordingStream, params: WheelParams, model: str = 'nonlinear',
@@ -177,16 +189,19 @@ def log_phase_axes(rec: rr.RecordingStream, params: WheelParams, model: str = 'n
     """
     ranges = plot_ranges(params, model, theta_dot0)
     (x0, x1), (y0, y1) = ranges['phase_x'], ranges['phase_y']
+    # A frame along the left and bottom (theta_dot = 0) edges of the data,
+    # the tick labels outside it, in the margin plot_ranges leaves.
     tick = 0.012 * (y1 - y0)
-    x_ticks = [x for x in nice_ticks(x0, x1, 5) if abs(x) > 1e-12 or x0 < 0.0]
+    left = x0 + 0.12
+    x_ticks = [x for x in nice_ticks(left, x1 - 0.1, 4)]
     y_ticks = [y for y in nice_ticks(0.0, -y0, 5) if y > 1e-12]
-    marks = [[[x0, 0.0], [x1, 0.0]], [[0.0, y1], [0.0, y0]]]
+    marks = [[[left, 0.0], [x1, 0.0]], [[left, 0.0], [left, y0]]]
     marks += [[[x, -tick], [x, tick]] for x in x_ticks]
-    marks += [[[-tick, -y], [tick, -y]] for y in y_ticks]
+    marks += [[[left - tick, -y], [left + tick, -y]] for y in y_ticks]
     rec.log('phase/axes', rr.LineStrips2D(marks, colors=style.GREY, radii=0.002), static=True)
-    points = [[x, 4.0 * tick] for x in x_ticks] + [[-5.0 * tick, -y] for y in y_ticks]
+    points = [[x, 3.5 * tick] for x in x_ticks] + [[left - 0.06, -y] for y in y_ticks]
     labels = [f'{x:g}' for x in x_ticks] + [f'{y:g}' for y in y_ticks]
-    points += [[x1 - 0.1 * (x1 - x0), 9.0 * tick], [0.02 * (x1 - x0), y0 + 4.0 * tick]]
+    points += [[x1 + 0.02, 3.5 * tick], [left + 0.2, y0 + 3.0 * tick]]
     labels += ['theta [rad]', 'theta_dot / omega [-]']
     rec.log('phase/axes/labels', rr.Points2D(np.array(points), radii=0.0005,
                                              colors=style.DARK, labels=labels,
@@ -196,7 +211,8 @@ def log_phase_axes(rec: rr.RecordingStream, params: WheelParams, model: str = 'n
 def log_styles(rec: rr.RecordingStream) -> None:
     """Log the static styles of every entity (names, colours, widths), the axes and readme."""
     for path, (name, color) in style.SERIES_LINES.items():
-        rec.log(path, rr.SeriesLines(names=name, colors=color, widths=1.5), static=True)
+        rec.log(path, rr.SeriesLines(names=name, colors=color,
+                                     widths=style.WIDTHS.get(path, 1.5)), static=True)
     for path, (name, color) in style.SERIES_POINTS.items():
         rec.log(path, rr.SeriesPoints(names=name, colors=color, marker_sizes=3.0,
                                       markers=style.MARKERS.get(path, 'circle')),

@@ -27,9 +27,18 @@ effective range alpha/2 + phi = 0.36 <= 1 (eq. 3.05), the error ratio cos(alpha)
 = 0.866 gives the slow, clearly geometric decay of Fig. 5 over tens of steps,
 and T* = 0.296 s matches "less than 1.5 s" of sec. VI.
 
-Plots that Rerun's time-series view cannot draw (x-y curves, a log axis in
-Fig. 5) are 2D views with drawn axes, ticks and labels
-(:class:`rimless_ros.visualization.plot2d.Plot2D`).  Trajectories come
+One tab per figure (``rrb.Tabs``).  Where Rerun has a real plot view for
+the axis, the tab uses it, so that hovering gives values: Fig. 4 is a
+time-series view against sim time, Fig. 5 a time-series view of
+log10 |Delta theta_dot| (``/fig5/series``, logged on the ``step`` sequence
+timeline and, at each impact's time, on ``sim_time``: the time panel shows
+one timeline for all tabs, and it starts on ``sim_time`` for Fig. 4; pick
+``step`` in the time panel for x = i).  Elsewhere (x-y curves, the surface,
+the maps) the tab shows the matplotlib figure of
+:mod:`rimless_ros.visualization.paper_figures` as an image (``/images``)
+beside the data drawn as Rerun entities (2D views with drawn axes, ticks
+and labels, :class:`rimless_ros.visualization.plot2d.Plot2D`; the 3D
+surface of Fig. 6).  Trajectories come
 from the exact hybrid model (:func:`rimless_ros.core.hybrid.simulate` and
 ``SimulationResult.sample``); maps from the vectorized
 :func:`rimless_ros.core.theory.sweep`.  ``--png DIR`` writes one screenshot per
@@ -44,6 +53,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -55,7 +65,7 @@ from rimless_ros.core import theory
 from rimless_ros.core.params import ParameterError, WheelParams
 from rimless_ros.visualization.plot2d import colormap, nice_ticks, Plot2D
 from rimless_ros.visualization.rerun_io import save_recording
-from rimless_ros.visualization.style import BLUE, DARK, ORANGE, RED, VIOLET
+from rimless_ros.visualization.style import BLUE, DARK, lighter, ORANGE, RED, THEORY, VIOLET
 
 T_AXIS_SCALE = 0.35
 """Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""
@@ -63,8 +73,17 @@ T_AXIS_SCALE = 0.35
 EPSILON = 1e-4
 """phi_min + EPSILON is the lower edge of the T* domain (sec. VI, Fig. 6)."""
 
-FIGURES = ('fig2', 'fig3', 'fig4', 'fig5', 'fig6', 'fig7', 'forming')
+FIGURES = ('fig1', 'fig2', 'fig3', 'fig4', 'fig5', 'fig6', 'fig7', 'forming')
+IMAGES = {'fig1': 'fig1_schematic', 'fig2': 'fig2_com_paths', 'fig3': 'fig3_phase_plane',
+          'fig4': 'fig4_energy', 'fig5': 'fig5_state_errors', 'fig6': 'fig6_t_star_surface',
+          'fig7': 'fig7_t_star_map', 'forming': 'forming_condition'}
+"""Matplotlib figure (:data:`rimless_ros.visualization.figure_data.FIGURES`) of each tab."""
+IMAGE_DPI = 110
+"""Resolution of the figure images in the recording [dots per inch]."""
+TAB_NAMES = {'fig1': 'Fig. 1', 'fig2': 'Fig. 2', 'fig3': 'Fig. 3', 'fig4': 'Fig. 4',
+             'fig5': 'Fig. 5', 'fig6': 'Fig. 6', 'fig7': 'Fig. 7', 'forming': 'forming'}
 TITLES = {
+    'fig1': 'Fig. 1: the rimless wheel, its symbols and legs',
     'fig2': 'Fig. 2: CoM paths, nonlinear (x_c, z_c) vs linearized (x_bar_c, z_bar_c)',
     'fig3': 'Fig. 3: steady gaits in the phase plane (theta, theta_dot)',
     'fig4': 'Fig. 4: total energy from a fast start (flat in stance, jumps at impacts)',
@@ -75,6 +94,12 @@ TITLES = {
 }
 LINEAR_COLOR = RED
 NONLINEAR_COLOR = BLUE
+# Fig. 5 series: minus/plus x linear/nonlinear (model hue, lighter for theta_dot^+).
+FIG5_SERIES = {('linear', 'minus'): ('linear |Delta theta_dot^-_i|', RED, 'square'),
+               ('linear', 'plus'): ('linear |Delta theta_dot^+_i|', lighter(RED), 'square'),
+               ('nonlinear', 'minus'): ('nonlinear |Delta theta_dot^-_i|', BLUE, 'circle'),
+               ('nonlinear', 'plus'): ('nonlinear |Delta theta_dot^+_i|', lighter(BLUE),
+                                       'circle')}
 
 
 class ScreenshotError(RuntimeError):
@@ -208,12 +233,13 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
             rec.send_columns(f'fig4/{name}/energy_nonlinear', indexes=times,
                              columns=rr.Scalars.columns(scalars=theory.nonlinear_energy(
                                  params, s['theta'], s['theta_dot'])))
+            # Colour = the energy's model: E(x) linearized red, K + m g l cos blue.
             rec.log(f'fig4/{name}/energy_linearized',
-                    rr.SeriesLines(names=f'E(x) (eq. 3.03), {name} model [J]',
-                                   colors=BLUE, widths=2.0), static=True)
+                    rr.SeriesLines(names=f'E(x) (eq. 3.03), {name} gait [J]',
+                                   colors=RED, widths=2.0), static=True)
             rec.log(f'fig4/{name}/energy_nonlinear',
-                    rr.SeriesLines(names=f'K + m g l cos(theta), {name} model [J]',
-                                   colors=ORANGE, widths=1.0), static=True)
+                    rr.SeriesLines(names=f'K + m g l cos(theta), {name} gait [J]',
+                                   colors=BLUE, widths=1.0), static=True)
     if 'fig5' in which:
         errors = np.concatenate([np.abs(w[k]) for w in walks.values()
                                  for k in ('error_minus', 'error_plus')])
@@ -234,6 +260,7 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
                         f'|Delta theta_dot^+_i|, {name}', radius=0.7 * size)
         ref = np.abs(walks['linear']['error_minus'][0]) * math.cos(params.alpha) ** (
             2.0 * (np.arange(1, steps + 1) - 1.0))
+        _log_fig5_series(rec, walks, ref)
         plot.line('cos_alpha_rate', np.arange(1, steps + 1), ref, (90, 90, 90),
                   'slope cos^2(alpha) per step (cos(alpha) per phase)', radius=0.002)
     if 'fig6' in which:
@@ -290,6 +317,60 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
             [_map_xy(params.alpha, params.phi, sweep['alpha'], sweep['phi'], 0.5)],
             colors=(255, 255, 255), radii=4.0, labels=['paper example'], show_labels=True),
             static=True)
+    return out
+
+
+def _log_fig5_series(rec: rr.RecordingStream, walks: Dict, ref: np.ndarray) -> None:
+    """Log log10 |Delta theta_dot^-+_i| as time series on ``step`` and at impact times."""
+    for (name, side), (label, color, marker) in FIG5_SERIES.items():
+        err = np.abs(walks[name][f'error_{side}'])
+        impacts = walks[name]['result'].column('time')
+        i = np.arange(1, len(err) + 1)
+        good = err > 0.0
+        path = f'fig5/series/{name}/{side}'
+        rec.send_columns(path, indexes=[rr.TimeColumn('step', sequence=i[good]),
+                                        rr.TimeColumn('sim_time', duration=impacts[good])],
+                         columns=rr.Scalars.columns(scalars=np.log10(err[good])))
+        rec.log(path, rr.SeriesPoints(names=label + ' [log10 rad/s]', colors=color,
+                                      markers=marker,
+                                      marker_sizes=4.0 if side == 'minus' else 2.5),
+                static=True)
+    impacts = walks['linear']['result'].column('time')[:len(ref)]
+    rec.send_columns('fig5/series/rate', indexes=[
+        rr.TimeColumn('step', sequence=np.arange(1, len(impacts) + 1)),
+        rr.TimeColumn('sim_time', duration=impacts)],
+        columns=rr.Scalars.columns(scalars=np.log10(ref[:len(impacts)])))
+    rec.log('fig5/series/rate', rr.SeriesLines(names='slope: cos^2(alpha) per step',
+                                               colors=THEORY, widths=1.0), static=True)
+
+
+def log_images(rec: rr.RecordingStream, params: WheelParams,
+               which: Sequence[str] = FIGURES) -> Dict[str, bytes]:
+    """
+    Log the matplotlib figure of each tab ``which`` as an image on ``/images/<name>``.
+
+    Drawn by :mod:`rimless_ros.visualization.paper_figures` with the
+    recording's ``params`` (PNG at :data:`IMAGE_DPI`); returns the PNG bytes.
+    """
+    import io
+
+    from rimless_ros.visualization import figure_data as fd
+    from rimless_ros.visualization import paper_figures
+    from rimless_ros.visualization.figure_style import pyplot
+    plt = pyplot()
+    drawers = paper_figures._drawers(params)
+    out: Dict[str, bytes] = {}
+    for key in which:
+        name = IMAGES[key]
+        fig = drawers[name](plt, fd.figure_data(name, params))
+        try:
+            buf = io.BytesIO()
+            fig.savefig(buf, format='png', dpi=IMAGE_DPI)
+        finally:
+            plt.close(fig)
+        out[key] = buf.getvalue()
+        rec.log(f'images/{key}', rr.EncodedImage(contents=out[key], media_type='image/png'),
+                static=True)
     return out
 
 
@@ -362,6 +443,9 @@ def _log_map(rec: rr.RecordingStream, path: str, alpha: np.ndarray, phi: np.ndar
 
 
 CAPTIONS = {
+    'fig1': 'The passive rimless wheel: point mass m at the hub, legs of length l, alpha '
+            'between adjacent legs, slope phi, stance-leg angle theta from the vertical '
+            '(positive downhill), gravity g; stance leg and swing (next) leg.',
     'fig2': 'CoM over the stance foot for |theta| <= 1 (thin) and over the stance '
             '[theta^+, theta^-] (thick). Blue: nonlinear, a circle. Red: linearized model, '
             'z_bar = l (1 - theta^2/2), x_bar from the conserved energy (sec. III-C).',
@@ -370,10 +454,14 @@ CAPTIONS = {
             '(thin line) theta_dot^+ = cos(alpha) theta_dot^- at fixed posture.',
     'fig4': 'From the impact posture with a high angular velocity: the linearized energy '
             'E(x) (eq. 3.03) is constant during every stance of the linear model and drops '
-            'at every impact; the nonlinear model conserves K + m g l cos(theta).',
+            'at every impact; the nonlinear model conserves K + m g l cos(theta). Red: '
+            'the linearized energy E(x); blue: the nonlinear K + m g l cos(theta).',
     'fig5': 'State errors against the steady gait, log scale: |Delta theta_dot^-_i| '
             '(dark) and |Delta theta_dot^+_i| (light, half a step later) fall by cos(alpha) '
-            'in every phase (eqs. 2.13, 4.12). Rings: linear; dots: nonlinear.',
+            'in every phase (eqs. 2.13, 4.12). Time series: log10 |Delta theta_dot| '
+            '(hover for values; red squares linear, blue circles nonlinear, lighter: '
+            'theta_dot^+), against the impact time, or against i with the `step` '
+            'timeline. Image: the same against i.',
     'fig6': 'T* = atanh(F(alpha, phi)) / omega (eqs. 6.01-6.02) over phi_min + 1e-4 <= '
             'phi < 1, 0 < alpha < pi/2. Red: T*(alpha, phi_min + 1e-4). Colour: T* '
             '(0 to 2 s, yellow above).',
@@ -400,59 +488,85 @@ def caption(key: str, params: WheelParams, steps: int) -> str:
     return head + f'**{md(TITLES[key])}**\n\n{md(CAPTIONS[key])}'
 
 
-def figure_view(name: str) -> rrb.View:
-    """Return the blueprint view of one figure."""
+def figure_view(name: str) -> rrb.Container:
+    """Return the tab of one figure: its views and, below, the caption."""
     title = TITLES[name]
     white = (255, 255, 255)
-    if name == 'fig4':
-        return rrb.Horizontal(
-            rrb.TimeSeriesView(origin='/fig4/linear', name='Fig. 4: linearized model E(x) [J]'),
-            rrb.TimeSeriesView(origin='/fig4/nonlinear',
-                               name='Fig. 4 analogue: nonlinear model, energies [J]'),
+    image = rrb.Spatial2DView(origin=f'/images/{name}', name=f'{TAB_NAMES[name]} (matplotlib)',
+                              background=white)
+    if name == 'fig1':
+        body: rrb.Container = rrb.Horizontal(image, name=title)
+    elif name == 'fig4':
+        body = rrb.Horizontal(
+            rrb.TimeSeriesView(origin='/fig4/linear', name='Fig. 4: linearized gait, E(x) '
+                               '(eq. 3.03) and K + m g l cos(theta) [J] vs sim time',
+                               plot_legend=rrb.PlotLegend(corner='RightTop', visible=True)),
+            rrb.TimeSeriesView(origin='/fig4/nonlinear', name='Fig. 4 analogue: nonlinear '
+                               'gait, energies [J] vs sim time',
+                               plot_legend=rrb.PlotLegend(corner='RightTop', visible=True)),
             name=title)
-    if name == 'fig6':
+    elif name == 'fig5':
+        body = rrb.Horizontal(
+            rrb.TimeSeriesView(origin='/fig5/series',
+                               name='Fig. 5: log10 |Delta theta_dot| [log10 rad/s] per impact',
+                               plot_legend=rrb.PlotLegend(corner='RightTop', visible=True)),
+            image, column_shares=[3, 2], name=title)
+    elif name == 'fig6':
         eye = rrb.EyeControls3D(position=(2.9, 2.9, 1.9), look_target=(0.75, 0.45, 0.3),
                                 eye_up=(0.0, 0.0, 1.0))
-        return rrb.Spatial3DView(origin='/fig6', name=title, eye_controls=eye,
-                                 background=white, line_grid=False)
-    if name in ('fig7', 'forming'):
-        return rrb.Spatial2DView(origin=f'/{name}', name=title, background=(40, 40, 40),
-                                 visual_bounds=rrb.VisualBounds2D(
-                                     x_range=(-60.0, 2 * MAP_HEIGHT + 190.0),
-                                     y_range=(-40.0, MAP_HEIGHT + 60.0)))
-    return rrb.Spatial2DView(origin=f'/{name}', name=title, background=white,
-                             visual_bounds=rrb.VisualBounds2D(x_range=(-0.25, 1.7),
-                                                              y_range=(-0.15, 1.2)))
+        body = rrb.Horizontal(image, rrb.Spatial3DView(
+            origin='/fig6', name='Fig. 6 surface (3D, T* axis x 0.35)', eye_controls=eye,
+            background=white, line_grid=False), column_shares=[1, 1], name=title)
+    elif name in ('fig7', 'forming'):
+        body = rrb.Horizontal(image, rrb.Spatial2DView(
+            origin=f'/{name}', name=f'{TAB_NAMES[name]} map (Rerun image)',
+            background=(40, 40, 40), visual_bounds=rrb.VisualBounds2D(
+                x_range=(-60.0, 2 * MAP_HEIGHT + 190.0), y_range=(-40.0, MAP_HEIGHT + 60.0))),
+            column_shares=[1, 1], name=title)
+    else:
+        body = rrb.Horizontal(image, rrb.Spatial2DView(
+            origin=f'/{name}', name=f'{TAB_NAMES[name]} data (Rerun, drawn axes)',
+            background=white, visual_bounds=rrb.VisualBounds2D(x_range=(-0.25, 1.7),
+                                                               y_range=(-0.15, 1.2))),
+            column_shares=[1, 1], name=title)
+    caption = rrb.TextDocumentView(origin=f'/captions/{name}', name='caption')
+    return rrb.Vertical(body, caption, row_shares=[4, 1], name=TAB_NAMES[name])
 
 
-def figures_blueprint(which: Sequence[str] = FIGURES) -> rrb.Blueprint:
-    """Return a blueprint: one figure alone, or a grid of all of them, with a caption."""
-    views = [figure_view(name) for name in which]
-    key = which[0] if len(which) == 1 else 'all'
-    body = views[0] if len(views) == 1 else rrb.Grid(*views, grid_columns=3)
-    caption = rrb.TextDocumentView(origin=f'/captions/{key}', name='caption')
-    body = rrb.Horizontal(body, caption, column_shares=[5, 1])
-    return rrb.Blueprint(body, rrb.TimePanel(timeline='sim_time', state='collapsed',
-                                             play_state='following'),
+def figures_blueprint(which: Sequence[str] = FIGURES, active: int = 0) -> rrb.Blueprint:
+    """Return a blueprint with one tab per figure of ``which`` (``active`` shown first)."""
+    tabs = rrb.Tabs(*[figure_view(name) for name in which], active_tab=active)
+    return rrb.Blueprint(tabs, rrb.TimePanel(timeline='sim_time', state='collapsed',
+                                             play_state='paused'),
                          collapse_panels=True)
 
 
 def write_recording(path: str, params: WheelParams, steps: int, grid: int,
                     which: Sequence[str] = FIGURES,
-                    application_id: str = 'rimless_ros_figures') -> Dict[str, object]:
-    """Write the figures ``which`` to the .rrd ``path`` with their blueprint; return data."""
+                    application_id: str = 'rimless_ros_figures', active: int = 0,
+                    images: bool = True) -> Dict[str, object]:
+    """
+    Write the figures ``which`` to the .rrd ``path``, one tab each; return the data.
+
+    ``active``: index of the tab shown first; ``images``: also log the
+    matplotlib figures (:func:`log_images`).
+    """
     rec = rr.RecordingStream(application_id, make_default=False, make_thread_default=False)
     # RecordingPathError (a ValueError, one line) if the file cannot be created.
-    save_recording(rec, path, figures_blueprint(which))
+    save_recording(rec, path, figures_blueprint(which, active))
     rec.set_log_time_enabled(False)
     Plot2D._legend_rows.clear()
     try:
         rec.log('readme', rr.TextDocument(__doc__ or '', media_type='text/markdown'),
                 static=True)
-        key = which[0] if len(which) == 1 else 'all'
-        rec.log(f'captions/{key}', rr.TextDocument(caption(key, params, steps),
-                                                   media_type='text/markdown'), static=True)
-        return log_figures(rec, params, steps, grid, which)
+        for key in list(which) + ['all']:
+            rec.log(f'captions/{key}', rr.TextDocument(caption(key, params, steps),
+                                                       media_type='text/markdown'),
+                    static=True)
+        out = log_figures(rec, params, steps, grid, which)
+        if images:
+            out['images'] = log_images(rec, params, which)
+        return out
     finally:
         rec.flush()
         rec.disconnect()
@@ -487,12 +601,16 @@ def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300
     # The recording is piped on stdin ('-'): a file path is served through the
     # viewer's catalog, which loads chunks lazily, and the screenshot would be
     # taken before they arrive; a stream is ingested completely first.
+    # RUST_LOG=error: no start-up notifications (software rasterizer, adapter,
+    # window size) over the top-right corner of the image.
+    env = dict(os.environ, RUST_LOG='error')
+    env.setdefault('XDG_RUNTIME_DIR', tempfile.gettempdir())
     cmd = ['unshare', '-n', sys.executable, '-m', 'rerun', '--headless', '--bind', '127.0.0.1',
            '--window-size', size, '--screenshot-to', os.path.abspath(png), '-']
     try:
         with open(rrd, 'rb') as stdin:
             proc = subprocess.run(cmd, stdin=stdin, capture_output=True, text=True,
-                                  timeout=timeout)
+                                  timeout=timeout, env=env)
     except OSError as exc:
         raise ScreenshotError(f'cannot read {rrd}: {exc.strerror}') from None
     except subprocess.TimeoutExpired:

@@ -72,6 +72,13 @@ SERIES_LINES: Dict[str, Tuple[str, Color]] = {
 }
 """Time series drawn as lines: entity -> (legend name, colour); width 1.5."""
 
+WIDTHS: Dict[str, float] = {
+    'plots/energy/linearized': 3.5,
+    'stability/period/linear_t_star': 3.0,
+}
+"""Line widths other than 1.5: wide lines under thin ones they may coincide with
+(E(x) and E differ by m g l (theta^4/24 + ..) only; linear T* and the nonlinear period by <1 %)."""
+
 PERIOD_THEORY: Dict[str, Tuple[str, Color]] = {
     'nonlinear': ('nonlinear exact period [s]', NONLINEAR),
     'linear': ('linear T* (eq. 6.01) [s]', LINEAR),
