@@ -13,12 +13,24 @@ the wall time per sample [us] of:
 
 Both write an .rrd to a temporary directory; the file size per 10 k samples
 is printed next to the time.  Target: <= 10 us amortized per sample for
-the logger.  Usage: ``.venv/bin/python bench/bench_rerun.py [--samples N]``.
+the logger.
+
+Replay row (issue 9): ``rimless replay`` of a synthetic bag of ~13 k
+joint-state samples (a 44-step nonlinear walk at 1 kHz, written the way
+test/test_bag.py writes bags) through
+:func:`rimless_ros.cli.replay.replay_bag`, with the RerunLogger sink (file
+mode, close included) and without a sink, min and median of ``--repeat``
+runs each, interleaved; target: the replay with Rerun at >= 0.8x the
+samples/s of the replay without it.  The machine load (os.getloadavg) is
+printed with the table.  Usage:
+``.venv/bin/python bench/bench_rerun.py [--samples N] [--repeat 3] [--only replay]``.
 """
 
 import argparse
 import math
 import os
+import statistics
+import sys
 import tempfile
 import time
 
@@ -99,11 +111,65 @@ def bench_per_sample(path: str, data) -> float:
     return time.perf_counter() - start
 
 
+def write_synthetic_bag(path: str, steps: int = 44, rate: float = 1000.0) -> int:
+    """Write a simulator-like bag (test/test_bag.py); return its joint-state sample count."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'test'))
+    from pathlib import Path
+
+    from rimless_ros.ros import topics
+    from test_bag import sim_messages, write_bag
+    messages = sim_messages(WheelParams(alpha=math.pi / 6.0, phi=0.1), steps=steps, rate=rate)
+    write_bag(Path(path), messages)
+    return sum(1 for m in messages if m[2] == topics.JOINT_STATES.name)
+
+
+def bench_replay(tmp: str, repeat: int) -> None:
+    """Print the replay row: replay with and without the Rerun sink, min/median."""
+    from rimless_ros.cli.replay import replay_bag
+    bag = os.path.join(tmp, 'synthetic')
+    samples = write_synthetic_bag(bag)
+    times = {'without': [], 'with': []}
+    for k in range(repeat):
+        start = time.perf_counter()
+        replay_bag(bag)
+        times['without'].append(time.perf_counter() - start)
+        rrd = os.path.join(tmp, f'replay{k}.rrd')
+        start = time.perf_counter()
+        sink = RerunLogger('file', rrd)
+        try:
+            replay_bag(bag, sink=sink)
+        finally:
+            sink.close()
+        times['with'].append(time.perf_counter() - start)
+    load = os.getloadavg()
+    print(f'\nreplay of a synthetic bag: {samples} joint-state samples, {repeat} runs each, '
+          f'load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n')
+    print('| replay | min s | median s | k samples/s (best) |')
+    print('|---|---:|---:|---:|')
+    for key in ('without', 'with'):
+        t = times[key]
+        print(f'| {key} the Rerun sink | {min(t):.3f} | {statistics.median(t):.3f} | '
+              f'{samples / min(t) / 1e3:.1f} |')
+    ratio_min = min(times['without']) / min(times['with'])
+    ratio_med = statistics.median(times['without']) / statistics.median(times['with'])
+    verdict = 'met' if min(ratio_min, ratio_med) >= 0.8 else 'NOT met'
+    print(f'\nwith / without (speed): {ratio_min:.2f}x on min, {ratio_med:.2f}x on median '
+          f'(target >= 0.8x: {verdict})')
+
+
 def main() -> int:
     """Run the benchmark and print the table (markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--samples', type=int, default=20000, help='samples (20000)')
+    parser.add_argument('--repeat', type=int, default=3, help='replay runs each (3)')
+    parser.add_argument('--only', choices=('logger', 'replay'), default=None,
+                        help='run only one part (both)')
     args = parser.parse_args()
+    if args.only != 'logger':
+        with tempfile.TemporaryDirectory(prefix='rimless-bench-replay-') as tmp:
+            bench_replay(tmp, max(1, args.repeat))
+        if args.only == 'replay':
+            return 0
     data = walk(args.samples)
     n = len(data[1])
     rows = []

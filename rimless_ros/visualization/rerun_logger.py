@@ -103,6 +103,9 @@ GRPC_MAX_LATENCY = 0.1
 """Longest wall time [s] a joint-state sample waits in the buffer in grpc mode."""
 RESEND_WINDOW = 1024
 """Samples kept after sending, to redraw them when an impact record arrives late."""
+FRAME_DT = 0.004
+"""Shortest sim-time interval [s] between two drawings of the wheel and the phase point
+(at most 250 frames per simulated second; the time series keep every sample)."""
 MAX_ROWS = 4096
 """Impact-rate rows buffered before they are sent (without waiting for joint states)."""
 GROUND_AHEAD = 3.0 * GROUND_REACH
@@ -209,6 +212,7 @@ class RerunLogger:
         if self._rec is not None:
             log_phase_axes(self._rec, params, model)
         self._track.start(params, model, t0, step)
+        self._last_bin = -math.inf
         self._ground_key = None
         self._log_ground()
         if self._rec is not None:
@@ -240,7 +244,7 @@ class RerunLogger:
         """
         if self._rec is None or self.closed:
             return
-        if np.ndim(t) == 0:
+        if type(t) is float or np.ndim(t) == 0:  # the float check is the fast path
             buffer = self._buffer
             buffer.add(t, theta, wheel_rotation, theta_dot, energies)
             if buffer.count >= self.batch_size or (self.max_latency is not None
@@ -431,6 +435,7 @@ class RerunLogger:
             return
         rec = self._rec
         assert rec is not None
+        self._last_time = max(self._last_time, float(t[-1]))
         track = self._track
         if track:
             idx = track.index(t)
@@ -462,6 +467,19 @@ class RerunLogger:
             # No parameters known yet: omega = sqrt(g/l) is unknown, so the
             # phase trail (theta_dot / omega) and the wheel wait for them.
             return
+        # The drawing needs no more frames than a viewer shows: the first sample
+        # of each FRAME_DT bin of sim time (the same frames however samples are batched).
+        bins = np.floor(t / FRAME_DT)
+        keep = bins > self._last_bin
+        keep[1:] &= bins[1:] != bins[:-1]
+        if not keep.any():
+            return
+        if not keep.all():
+            t, theta, wheel, theta_dot, idx = (a[keep] for a in (t, theta, wheel, theta_dot,
+                                                                 idx))
+            times = [rr.TimeColumn('sim_time', duration=t),
+                     rr.TimeColumn('step', sequence=steps[keep])]
+        self._last_bin = float(bins[keep][-1])
         omega = seg['omega'][idx]
         rec.send_columns('phase/trajectory', indexes=times,
                          columns=rr.Points2D.columns(
@@ -476,7 +494,6 @@ class RerunLogger:
         else:
             self._last_sent = {key: np.concatenate([last[key], new])[-window:]
                                for key, new in (('t', t), ('theta', theta), ('wheel', wheel))}
-        self._last_time = max(self._last_time, float(t[-1]))
 
     def _send_wheel(self, t: np.ndarray, theta: np.ndarray, wheel: np.ndarray,
                     idx: np.ndarray, times: List[Any]) -> None:
@@ -542,6 +559,7 @@ class RerunLogger:
         self._send_wheel(t, last['theta'][keep], last['wheel'][keep], idx, times)
 
     _gap_drawn = False
+    _last_bin = -math.inf
 
     def _log_ground(self) -> None:
         """

@@ -9,7 +9,7 @@ large batches.
 
 from __future__ import annotations
 
-from typing import Any, Dict, Iterator, Optional, Tuple
+from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
@@ -30,6 +30,9 @@ class SampleBuffer:
         self.size = size
         self._cols = [np.empty(size) for _ in range(4)]
         self._energy: Dict[str, np.ndarray] = {}
+        # Per-sample energy dicts of add(), turned into columns at drain (one
+        # list append per sample instead of one array store per energy).
+        self._energy_rows: List[Tuple[int, Dict[str, Any]]] = []
         self.count = 0
 
     def __len__(self) -> int:
@@ -58,8 +61,7 @@ class SampleBuffer:
         cols[2][k] = wheel_rotation
         cols[3][k] = theta_dot
         if energies:
-            for key, value in energies.items():
-                self._energy_column(key)[k] = value
+            self._energy_rows.append((k, energies))
         self.count = k + 1
 
     def extend(self, t: Any, theta: Any, wheel_rotation: Any, theta_dot: Any,
@@ -80,6 +82,7 @@ class SampleBuffer:
             k = self.count
             take = min(self.size - k, len(t) - start)
             src, dst = slice(start, start + take), slice(k, k + take)
+            self._store_energy_rows()  # keep the order of add() and extend() writes
             for col, value in zip(self._cols, values):
                 col[dst] = value[src]
             for key, value in extra.items():
@@ -89,8 +92,27 @@ class SampleBuffer:
             if self.full:
                 yield self.drain()
 
+    def _store_energy_rows(self) -> None:
+        """Write the per-sample energy dicts of :meth:`add` into the energy columns."""
+        rows = self._energy_rows
+        if not rows:
+            return
+        self._energy_rows = []
+        keys = tuple(rows[0][1])
+        if all(tuple(d) == keys for _, d in rows):
+            # The usual case (the pipeline passes the same keys every time).
+            idx = np.fromiter((k for k, _ in rows), dtype=np.int64, count=len(rows))
+            values = np.array([tuple(d.values()) for _, d in rows], dtype=float)
+            for j, key in enumerate(keys):
+                self._energy_column(key)[idx] = values[:, j]
+            return
+        for k, d in rows:
+            for key, value in d.items():
+                self._energy_column(key)[k] = value
+
     def drain(self) -> Batch:
         """Return copies of the buffered samples and empty the buffer."""
+        self._store_energy_rows()
         n = self.count
         self.count = 0
         energies = {key: col[:n].copy() for key, col in self._energy.items()}

@@ -1,0 +1,174 @@
+"""
+Screenshots of the recordings with the headless viewer: no view may be empty or loading.
+
+The viewer (``rerun --headless --screenshot-to``, the file fed on stdin, see
+:func:`rimless_ros.visualization.paper_recording.screenshot`) renders the
+demo recording (in-process simulator -> pipeline -> RerunLogger, as
+``rimless demo --rrd`` writes it), a demo with a mid-run alpha/phi change,
+and the paper recording, at 1280x720 and 1600x900.  Every tab is shown by
+appending a blueprint (.rbl) with that tab active to the recording's stream.
+
+Each view's pixel box is computed from the blueprint's shares (the viewer
+adds a menu bar, a tab bar, a collapsed time panel and a title bar per
+view, fixed sizes in logical points), and inside each box the test asks for
+what the view draws: coloured data points/lines in a plot, something other
+than the background in a 2D/3D view or image, text in a text view.  A view
+that is empty, or still "Loading...", has none of them.  Skipped (with the
+reason) where ``unshare -n`` or a Vulkan driver (mesa-vulkan-drivers) is
+missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Dict, List, Sequence, Tuple
+
+import numpy as np
+import pytest
+
+from rimless_ros.core.params import WheelParams
+from rimless_ros.visualization import paper_recording as paper
+from rimless_ros.visualization.blueprint import default_blueprint, TABS
+
+from demo_recording import PARAMS, write_demo
+
+SIZES = ('1280x720', '1600x900')
+MENU, TAB_BAR, TIME_PANEL, TITLE = 36, 28, 28, 30
+"""Viewer chrome [logical points]: menu bar, tab bar, collapsed time panel, view title."""
+
+CHANGE = (12, PARAMS.replace(alpha=1.0, phi=0.15))
+"""Mid-run change after impact 12: alpha = 1 rad (2 pi / alpha = 6.28, not whole), phi 0.15."""
+
+Box = Tuple[float, float, float, float, str]
+"""(x0, y0, x1, y1) as fractions of the content area, and the kind of view."""
+
+DEMO_BOXES: Dict[str, List[Box]] = {
+    'walk': [(0.0, 0.0, 0.6, 0.6, 'spatial'), (0.0, 0.6, 0.3, 1.0, 'spatial'),
+             (0.3, 0.6, 0.6, 1.0, 'spatial')]
+            + [(0.6, k / 4.4, 1.0, (k + 1) / 4.4, 'plot') for k in range(3)]
+            + [(0.6, 3.0 / 4.4, 1.0, 1.0, 'text')],
+    'stability': [(c / 3.0, r / 2.0, (c + 1) / 3.0, (r + 1) / 2.0, 'plot')
+                  for r in range(2) for c in range(3)],
+}
+
+
+def paper_boxes(name: str) -> List[Box]:
+    """Return the view boxes of the paper recording's tab ``name`` (body 4/5, caption 1/5)."""
+    caption = (0.0, 0.8, 1.0, 1.0, 'text')
+    if name == 'fig1':
+        return [(0.0, 0.0, 1.0, 0.8, 'image'), caption]
+    if name == 'fig4':
+        return [(0.0, 0.0, 0.5, 0.8, 'plot'), (0.5, 0.0, 1.0, 0.8, 'plot'), caption]
+    if name == 'fig5':
+        return [(0.0, 0.0, 0.6, 0.8, 'plot'), (0.6, 0.0, 1.0, 0.8, 'image'), caption]
+    return [(0.0, 0.0, 0.5, 0.8, 'image'), (0.5, 0.0, 1.0, 0.8, 'spatial'), caption]
+
+
+def _shoot(rrd: str, blueprint, app_id: str, png: str, size: str) -> np.ndarray:
+    """Screenshot ``rrd`` with ``blueprint`` appended to the stream; return RGB pixels."""
+    from PIL import Image
+    rbl = png[:-4] + '.rbl'
+    blueprint.save(app_id, rbl)
+    both = png[:-4] + '.rrd'
+    with open(both, 'wb') as out:
+        for part in (rrd, rbl):
+            with open(part, 'rb') as src:
+                out.write(src.read())
+    try:
+        paper.screenshot(both, png, size)
+    except paper.ScreenshotError as exc:
+        if 'Vulkan' in str(exc) or 'render context' in str(exc) or 'adapter' in str(exc):
+            pytest.skip(f'headless rendering unavailable: {exc}')
+        raise
+    return np.asarray(Image.open(png).convert('RGB'), dtype=float)
+
+
+def check_views(pixels: np.ndarray, size: str, boxes: Sequence[Box], tabs: bool = True) -> None:
+    """Assert that every view box shows what its kind draws (see the module docstring)."""
+    width, height = (int(v) for v in size.split('x'))
+    scale = pixels.shape[1] / width
+    top = MENU + (TAB_BAR if tabs else 0)
+    bottom = height - TIME_PANEL
+    failures = []
+    for x0, y0, x1, y1, kind in boxes:
+        # Logical box, minus the view's title bar, inset by 8 % (borders, tick labels).
+        bx0, bx1 = x0 * width, x1 * width
+        by0, by1 = top + y0 * (bottom - top) + TITLE, top + y1 * (bottom - top)
+        dx, dy = 0.08 * (bx1 - bx0), 0.08 * (by1 - by0)
+        region = pixels[int((by0 + dy) * scale):int((by1 - dy) * scale),
+                        int((bx0 + dx) * scale):int((bx1 - dx) * scale)]
+        grey = region.mean(axis=2)
+        chroma = region.max(axis=2) - region.min(axis=2)
+        coloured = float(np.mean(chroma > 60.0))
+        background = np.median(region.reshape(-1, 3), axis=0)
+        differs = float(np.mean(np.abs(region - background).max(axis=2) > 40.0))
+        ok = {'plot': coloured > 0.002,
+              'spatial': differs > 0.003 and coloured > 0.0005,
+              'image': differs > 0.02,
+              'text': grey.std() > 8.0 and differs > 0.005}[kind]
+        if not ok:
+            failures.append(f'{kind} view at {x0:.2f}..{x1:.2f} x {y0:.2f}..{y1:.2f}: '
+                            f'coloured {coloured:.4f}, differs {differs:.4f}, '
+                            f'std {grey.std():.1f}')
+    assert not failures, failures
+
+
+@pytest.fixture(scope='module')
+def recordings(tmp_path_factory):
+    """Write the demo, the mid-run-change demo and the paper recording once."""
+    from rimless_ros.visualization.paper_recording import check_unshare, ScreenshotError
+    try:
+        check_unshare()
+    except ScreenshotError as exc:
+        pytest.skip(str(exc))
+    tmp = tmp_path_factory.mktemp('shots')
+    demo, change = str(tmp / 'demo.rrd'), str(tmp / 'change.rrd')
+    write_demo(demo)
+    write_demo(change, change=CHANGE)
+    rrd = str(tmp / 'paper.rrd')
+    paper.write_recording(rrd, WheelParams(alpha=math.pi / 6.0, phi=0.10), 30, 60)
+    return {'demo': demo, 'change': change, 'paper': rrd, 'tmp': tmp}
+
+
+def _out(recordings, name: str) -> str:
+    """Return where a screenshot goes (RIMLESS_SCREENSHOT_DIR keeps them, for docs/images)."""
+    keep = os.environ.get('RIMLESS_SCREENSHOT_DIR')
+    return os.path.join(keep or str(recordings['tmp']), name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('size', SIZES)
+@pytest.mark.parametrize('which', ['demo', 'change'])
+@pytest.mark.parametrize('tab', TABS)
+def test_demo_views_not_empty(recordings, which, tab, size):
+    blueprint = default_blueprint(PARAMS, 'nonlinear', active_tab=tab)
+    png = _out(recordings, f'{which}_{tab}_{size}.png')
+    pixels = _shoot(recordings[which], blueprint, 'rimless_ros', png, size)
+    check_views(pixels, size, DEMO_BOXES[tab])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('size', SIZES)
+@pytest.mark.parametrize('index, name', list(enumerate(paper.FIGURES)))
+def test_paper_tabs_not_empty(recordings, index, name, size):
+    blueprint = paper.figures_blueprint(paper.FIGURES, active=index)
+    png = _out(recordings, f'paper_{name}_{size}.png')
+    pixels = _shoot(recordings['paper'], blueprint, 'rimless_ros_figures', png, size)
+    check_views(pixels, size, paper_boxes(name))
+
+
+@pytest.mark.slow
+def test_an_empty_view_is_detected(recordings):
+    # The check must fail on a view without data: a blueprint whose gains
+    # view shows an entity that does not exist.
+    import rerun.blueprint as rrb
+    blueprint = rrb.Blueprint(rrb.Tabs(rrb.Horizontal(
+        rrb.TimeSeriesView(origin='/stability/step_error'),
+        rrb.TimeSeriesView(origin='/no/such/entity'))), rrb.TimePanel(state='collapsed'),
+        collapse_panels=True)
+    pixels = _shoot(recordings['demo'], blueprint, 'rimless_ros',
+                    str(recordings['tmp'] / 'empty.png'), SIZES[0])
+    check_views(pixels, SIZES[0], [(0.0, 0.0, 0.5, 1.0, 'plot')])
+    with pytest.raises(AssertionError, match='plot view at 0.50'):
+        check_views(pixels, SIZES[0], [(0.5, 0.0, 1.0, 1.0, 'plot')])
