@@ -515,3 +515,108 @@ def test_grpc_mode_streams_to_a_local_server(tmp_path):
     _, theta = rrd.scalars('/plots/angle/theta')
     np.testing.assert_allclose(theta, samples['theta'], rtol=0, atol=1e-15)
     assert '/world/wheel/spokes' in rrd.entities
+
+
+def _spoke_angles(geo, n):
+    """Return the angles a of the drawn spokes, end = hub - l (sin a, cos a), per sample."""
+    dx = geo['hub_x'][:, None] - geo['end_x']
+    dz = geo['hub_z'][:, None] - geo['end_z']
+    return np.arctan2(dx, dz)
+
+
+def _wrap(a):
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@pytest.mark.parametrize('alpha', [math.pi / 6.0, 1.0, 0.9, 2.0 * math.pi / 7.5])
+def test_spoke_angles_are_multiples_of_alpha_from_the_stance_leg(alpha):
+    from rimless_ros.visualization.wheel_geometry import (remainder, spoke_indices,
+                                                          wheel_geometry)
+    theta = np.linspace(-0.4, 0.5, 7)
+    n = spoke_count(alpha)
+    assert n == math.floor(2.0 * math.pi / alpha + 1e-9)
+    ones = np.ones_like(theta)
+    geo = wheel_geometry(theta, theta, 0.0 * ones, 0.0 * ones, alpha * ones, ones, n)
+    k = spoke_indices(n)
+    # Column 0 is the stance leg (k = 0), ending at the foot (the origin here).
+    assert k[0] == 0 and {1, -1} <= set(k.tolist()) and len(set(k.tolist())) == n
+    np.testing.assert_allclose(geo['end_x'][:, 0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(geo['end_z'][:, 0], 0.0, atol=1e-15)
+    # Every spoke at theta - k alpha (exactly, not a fraction of 2 pi / n).
+    angles = _spoke_angles(geo, n)
+    np.testing.assert_allclose(_wrap(angles - (theta[:, None] - k[None, :] * alpha)), 0.0,
+                               atol=1e-12)
+    # Sorted around the hub: n - 1 gaps of alpha and one of alpha + r (r = 2 pi - n alpha).
+    gaps = np.diff(np.sort(angles[0] % (2.0 * math.pi)))
+    gaps = np.append(gaps, 2.0 * math.pi - gaps.sum())
+    r = float(remainder(alpha, n))
+    assert 0.0 <= r < alpha
+    np.testing.assert_allclose(np.sort(gaps), np.sort(np.r_[np.full(n - 1, alpha), alpha + r]),
+                               atol=1e-12)
+    # The gap is at the top (opposite the stance foot): it starts at spoke k_max.
+    np.testing.assert_allclose(geo['gap'], alpha + r, rtol=1e-15)
+    np.testing.assert_allclose(_wrap(geo['gap_start'] - (theta - k.max() * alpha)), 0.0,
+                               atol=1e-12)
+
+
+def test_marker_spoke_coincides_with_a_drawn_spoke_after_alpha_changes():
+    from rimless_ros.visualization.wheel_geometry import remainder, wheel_geometry
+    # A walk through three alphas: wheel_offset accumulates each stance's alpha
+    # (theta^- - theta^+ = alpha, as the simulator does), so after a change
+    # the body-fixed rotation is no multiple of the new alpha.
+    params = WheelParams(alpha=ALPHA, phi=PHI)
+    sim = model.HybridSimulator(params, 'nonlinear')
+    plan = {3: 0.6, 7: math.pi / 4.0, 11: 0.55}  # 10.5, 8 and 11.4 spokes per turn
+    stances = [sim.stance]
+    for i in range(1, 15):
+        if i in plan:
+            sim.request_params(sim.params.replace(alpha=plan[i]))
+        assert sim.step() is not None
+        stances.append(sim.stance)
+    previous_k = None
+    for st in stances:
+        alpha = st.params.alpha
+        n = spoke_count(alpha)
+        t = np.linspace(st.t0, st.t_end, 5)[:-1]
+        theta, wheel, _ = st.sample_joint(t)
+        ones = np.ones_like(theta)
+        geo = wheel_geometry(theta, wheel, 0.0 * ones, 0.0 * ones, alpha * ones, ones, n)
+        spokes = np.stack([geo['end_x'], geo['end_z']], axis=-1)
+        mark = np.stack([geo['mark_x'], geo['mark_z']], axis=-1)
+        distance = np.min(np.linalg.norm(spokes - mark[:, None, :], axis=-1), axis=1)
+        np.testing.assert_allclose(distance, 0.0, atol=1e-12)
+        # Within a stance the marker stays on one spoke; from one stance to the
+        # next with the same alpha it moves back by exactly one spoke (k -> k - 1:
+        # the old stance leg is the leg behind the new one).
+        k = geo['mark_k']
+        assert np.all(k == k[0])
+        if previous_k is not None and previous_k[1] == alpha:
+            assert (previous_k[0] - k[0] - 1) % n == 0
+        previous_k = (int(k[0]), alpha)
+        # The body-fixed spoke number -offset / alpha, rounded, modulo n; with a whole
+        # 2 pi / alpha that is the drawn spoke nearest the body rotation (within alpha/2).
+        k_raw = np.rint((theta - wheel) / alpha)
+        assert np.all((k_raw - k) % n == 0)
+        if remainder(alpha, n) == 0.0:
+            assert np.all(np.abs(_wrap(theta - k * alpha - wheel)) <= alpha / 2.0 + 1e-12)
+
+
+def test_logged_marker_spoke_lies_on_a_logged_spoke_after_a_change(tmp_path):
+    from demo_recording import write_demo, PARAMS
+    path = str(tmp_path / 'change.rrd')
+    write_demo(path, steps=16, change=(6, PARAMS.replace(alpha=0.9, phi=0.2)))
+    rrd = read_rrd(path)
+    times, spokes = rrd.latest('/world/wheel/spokes', 'LineStrips2D:strips')
+    m_times, marker = rrd.latest('/world/wheel/marker_spoke', 'LineStrips2D:strips')
+    np.testing.assert_array_equal(times, m_times)
+    counts = set()
+    for strips, mark in zip(spokes, marker):
+        ends = np.array([s[1] for s in strips], dtype=float)
+        counts.add(len(ends))
+        end = np.array(mark[0][1], dtype=float)
+        assert np.min(np.linalg.norm(ends - end, axis=1)) < 1e-5  # float32 in Rerun
+    assert counts == {12, 6}  # pi/6 -> 12 spokes; 0.9 rad -> floor(6.98) = 6
+    # The remainder-gap arc (2 pi - 6 * 0.9 = 0.88 rad) is drawn only with alpha = 0.9.
+    g_times, gap = rrd.latest('/world/wheel/gap', 'LineStrips2D:strips')
+    after = np.array([len(s) for s in spokes])[np.searchsorted(times, g_times)] == 6
+    assert len(g_times) > 0 and all(len(g) == 1 for g in gap) and after.all()

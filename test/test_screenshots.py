@@ -24,6 +24,7 @@ import math
 import os
 from typing import Dict, List, Sequence, Tuple
 
+from demo_recording import PARAMS, write_demo
 import numpy as np
 import pytest
 
@@ -31,23 +32,24 @@ from rimless_ros.core.params import WheelParams
 from rimless_ros.visualization import paper_recording as paper
 from rimless_ros.visualization.blueprint import default_blueprint, TABS
 
-from demo_recording import PARAMS, write_demo
-
 SIZES = ('1280x720', '1600x900')
 MENU, TAB_BAR, TIME_PANEL, TITLE = 36, 28, 28, 30
 """Viewer chrome [logical points]: menu bar, tab bar, collapsed time panel, view title."""
 
-CHANGE = (12, PARAMS.replace(alpha=1.0, phi=0.15))
-"""Mid-run change after impact 12: alpha = 1 rad (2 pi / alpha = 6.28, not whole), phi 0.15."""
+CHANGE = (12, PARAMS.replace(alpha=0.9, phi=0.2))
+"""Mid-run change after impact 12: alpha = 0.9 rad (2 pi / alpha = 6.98, not whole), phi 0.2."""
 
 Box = Tuple[float, float, float, float, str]
 """(x0, y0, x1, y1) as fractions of the content area, and the kind of view."""
 
+WALK_BOXES: List[Box] = [(0.0, 0.0, 0.6, 0.6, 'spatial'), (0.0, 0.6, 0.3, 1.0, 'spatial'),
+                         (0.3, 0.6, 0.6, 1.0, 'spatial')]
+WALK_BOXES += [(0.6, k / 4.4, 1.0, (k + 1) / 4.4, 'plot') for k in range(3)]
+WALK_BOXES += [(0.6, 3.0 / 4.4, 1.0, 1.0, 'text')]
+"""walk tab: wheel 3/5 x 3/5, whole walk and phase below; right: 3 plots and the events."""
+
 DEMO_BOXES: Dict[str, List[Box]] = {
-    'walk': [(0.0, 0.0, 0.6, 0.6, 'spatial'), (0.0, 0.6, 0.3, 1.0, 'spatial'),
-             (0.3, 0.6, 0.6, 1.0, 'spatial')]
-            + [(0.6, k / 4.4, 1.0, (k + 1) / 4.4, 'plot') for k in range(3)]
-            + [(0.6, 3.0 / 4.4, 1.0, 1.0, 'text')],
+    'walk': WALK_BOXES,
     'stability': [(c / 3.0, r / 2.0, (c + 1) / 3.0, (r + 1) / 2.0, 'plot')
                   for r in range(2) for c in range(3)],
 }

@@ -193,7 +193,7 @@ def log_phase_axes(rec: rr.RecordingStream, params: WheelParams, model: str = 'n
     # the tick labels outside it, in the margin plot_ranges leaves.
     tick = 0.012 * (y1 - y0)
     left = x0 + 0.12
-    x_ticks = [x for x in nice_ticks(left, x1 - 0.1, 4)]
+    x_ticks = list(nice_ticks(left, x1 - 0.1, 4))
     y_ticks = [y for y in nice_ticks(0.0, -y0, 5) if y > 1e-12]
     marks = [[[left, 0.0], [x1, 0.0]], [[left, 0.0], [left, y0]]]
     marks += [[[x, -tick], [x, tick]] for x in x_ticks]

@@ -49,11 +49,7 @@ figure (and ``all.png``) with the bundled viewer in headless mode, run under
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
+import textwrap
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -64,7 +60,9 @@ from rimless_ros.core import hybrid
 from rimless_ros.core import theory
 from rimless_ros.core.params import ParameterError, WheelParams
 from rimless_ros.visualization.plot2d import colormap, nice_ticks, Plot2D
-from rimless_ros.visualization.rerun_io import save_recording
+# The headless screenshots live in rerun_io; imported here for the callers.
+from rimless_ros.visualization.rerun_io import (check_unshare, save_recording,  # noqa: F401
+                                                screenshot, ScreenshotError)
 from rimless_ros.visualization.style import BLUE, DARK, lighter, ORANGE, RED, THEORY, VIOLET
 
 T_AXIS_SCALE = 0.35
@@ -100,10 +98,6 @@ FIG5_SERIES = {('linear', 'minus'): ('linear |Delta theta_dot^-_i|', RED, 'squar
                ('nonlinear', 'minus'): ('nonlinear |Delta theta_dot^-_i|', BLUE, 'circle'),
                ('nonlinear', 'plus'): ('nonlinear |Delta theta_dot^+_i|', lighter(BLUE),
                                        'circle')}
-
-
-class ScreenshotError(RuntimeError):
-    """The headless viewer could not take a screenshot (one-line message)."""
 
 
 # ---------------------------------------------------------------------------
@@ -485,7 +479,9 @@ def caption(key: str, params: WheelParams, steps: int) -> str:
         return text.replace('*', '\\*')  # T* is not emphasis
     if key == 'all':
         return head + '\n\n'.join(f'**{md(TITLES[k])}**: {md(CAPTIONS[k])}' for k in FIGURES)
-    return head + f'**{md(TITLES[key])}**\n\n{md(CAPTIONS[key])}'
+    # Hard line breaks: the text view does not wrap long lines.
+    body = '  \n'.join(textwrap.wrap(md(CAPTIONS[key]), 120))
+    return head + f'**{md(TITLES[key])}**\n\n{body}'
 
 
 def figure_view(name: str) -> rrb.Container:
@@ -524,11 +520,10 @@ def figure_view(name: str) -> rrb.Container:
                 x_range=(-60.0, 2 * MAP_HEIGHT + 190.0), y_range=(-40.0, MAP_HEIGHT + 60.0))),
             column_shares=[1, 1], name=title)
     else:
+        bounds = rrb.VisualBounds2D(x_range=(-0.25, 1.7), y_range=(-0.15, 1.2))
         body = rrb.Horizontal(image, rrb.Spatial2DView(
             origin=f'/{name}', name=f'{TAB_NAMES[name]} data (Rerun, drawn axes)',
-            background=white, visual_bounds=rrb.VisualBounds2D(x_range=(-0.25, 1.7),
-                                                               y_range=(-0.15, 1.2))),
-            column_shares=[1, 1], name=title)
+            background=white, visual_bounds=bounds), column_shares=[1, 1], name=title)
     caption = rrb.TextDocumentView(origin=f'/captions/{name}', name='caption')
     return rrb.Vertical(body, caption, row_shares=[4, 1], name=TAB_NAMES[name])
 
@@ -570,56 +565,3 @@ def write_recording(path: str, params: WheelParams, steps: int, grid: int,
     finally:
         rec.flush()
         rec.disconnect()
-
-
-# ---------------------------------------------------------------------------
-# headless screenshots
-# ---------------------------------------------------------------------------
-
-def check_unshare() -> None:
-    """Raise ScreenshotError (one line) unless ``unshare -n`` works here."""
-    if shutil.which('unshare') is None:
-        raise ScreenshotError('--png needs unshare(1) (util-linux) to run the viewer '
-                              'without network; it is not installed')
-    probe = subprocess.run(['unshare', '-n', 'true'], capture_output=True, text=True)
-    if probe.returncode != 0:
-        raise ScreenshotError('--png runs the viewer under `unshare -n`, which is not '
-                              f'permitted here: {probe.stderr.strip() or "unknown error"}')
-
-
-def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300.0) -> None:
-    """
-    Render ``rrd`` with the bundled viewer headless under ``unshare -n`` into ``png``.
-
-    The viewer's gRPC server binds 127.0.0.1 (and the network namespace has
-    no interface but loopback anyway).  Needs a Vulkan driver (e.g. Mesa's
-    lavapipe, Debian package mesa-vulkan-drivers) for the headless renderer.
-    """
-    check_unshare()
-    if os.path.exists(png):
-        os.remove(png)
-    # The recording is piped on stdin ('-'): a file path is served through the
-    # viewer's catalog, which loads chunks lazily, and the screenshot would be
-    # taken before they arrive; a stream is ingested completely first.
-    # RUST_LOG=error: no start-up notifications (software rasterizer, adapter,
-    # window size) over the top-right corner of the image.
-    env = dict(os.environ, RUST_LOG='error')
-    env.setdefault('XDG_RUNTIME_DIR', tempfile.gettempdir())
-    cmd = ['unshare', '-n', sys.executable, '-m', 'rerun', '--headless', '--bind', '127.0.0.1',
-           '--window-size', size, '--screenshot-to', os.path.abspath(png), '-']
-    try:
-        with open(rrd, 'rb') as stdin:
-            proc = subprocess.run(cmd, stdin=stdin, capture_output=True, text=True,
-                                  timeout=timeout, env=env)
-    except OSError as exc:
-        raise ScreenshotError(f'cannot read {rrd}: {exc.strerror}') from None
-    except subprocess.TimeoutExpired:
-        raise ScreenshotError(f'the headless viewer did not finish within {timeout:g} s') \
-            from None
-    if proc.returncode != 0 or not os.path.exists(png):
-        lines = [ln for ln in (proc.stderr + proc.stdout).splitlines()
-                 if 'panicked' in ln or 'Error' in ln or 'error' in ln]
-        hint = lines[0].strip() if lines else f'exit status {proc.returncode}'
-        if 'render context' in hint or 'graphics adapter' in hint:
-            hint += ' (no usable Vulkan driver: install mesa-vulkan-drivers)'
-        raise ScreenshotError(f'headless screenshot of {rrd} failed: {hint}')

@@ -2,14 +2,18 @@
 Rerun plumbing shared by the live logger and the paper's figures.
 
 Where a recording goes (a writable ``.rrd`` path, a viewer URL; one-line
-:class:`RecordingPathError` otherwise), and the Arrow fast path for batches of
-equal-length 2D line strips.
+:class:`RecordingPathError` otherwise), the Arrow fast path for batches of
+equal-length 2D line strips, and headless screenshots of a recording
+(:func:`screenshot`).
 """
 
 from __future__ import annotations
 
-import math
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
 from typing import Any, Optional
 
 import numpy as np
@@ -26,6 +30,10 @@ _STRIP2D_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
 
 class RecordingPathError(ValueError):
     """An .rrd target that cannot be written (one-line message naming the path)."""
+
+
+class ScreenshotError(RuntimeError):
+    """The headless viewer could not take a screenshot (one-line message)."""
 
 
 def check_rrd_path(target: Any) -> str:
@@ -97,7 +105,50 @@ def strips_array(points: np.ndarray) -> pa.Array:
     return pa.ListArray.from_arrays(offsets, inner, type=_STRIP2D_TYPE)
 
 
-def log_scalar(rec: rr.RecordingStream, path: str, value: Any) -> None:
-    """Log ``value`` as a scalar on ``path`` unless it is None or not finite (no point)."""
-    if value is not None and math.isfinite(float(value)):
-        rec.log(path, rr.Scalars(float(value)))
+def check_unshare() -> None:
+    """Raise ScreenshotError (one line) unless ``unshare -n`` works here."""
+    if shutil.which('unshare') is None:
+        raise ScreenshotError('--png needs unshare(1) (util-linux) to run the viewer '
+                              'without network; it is not installed')
+    probe = subprocess.run(['unshare', '-n', 'true'], capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise ScreenshotError('--png runs the viewer under `unshare -n`, which is not '
+                              f'permitted here: {probe.stderr.strip() or "unknown error"}')
+
+
+def screenshot(rrd: str, png: str, size: str = '1600x1000', timeout: float = 300.0) -> None:
+    """
+    Render ``rrd`` with the bundled viewer headless under ``unshare -n`` into ``png``.
+
+    The viewer's gRPC server binds 127.0.0.1 (and the network namespace has
+    no interface but loopback anyway).  Needs a Vulkan driver (e.g. Mesa's
+    lavapipe, Debian package mesa-vulkan-drivers) for the headless renderer.
+    """
+    check_unshare()
+    if os.path.exists(png):
+        os.remove(png)
+    # The recording is piped on stdin ('-'): a file path is served through the
+    # viewer's catalog, which loads chunks lazily, and the screenshot would be
+    # taken before they arrive; a stream is ingested completely first.
+    # RUST_LOG=error: no start-up notifications (software rasterizer, adapter,
+    # window size) over the top-right corner of the image.
+    env = dict(os.environ, RUST_LOG='error')
+    env.setdefault('XDG_RUNTIME_DIR', tempfile.gettempdir())
+    cmd = ['unshare', '-n', sys.executable, '-m', 'rerun', '--headless', '--bind', '127.0.0.1',
+           '--window-size', size, '--screenshot-to', os.path.abspath(png), '-']
+    try:
+        with open(rrd, 'rb') as stdin:
+            proc = subprocess.run(cmd, stdin=stdin, capture_output=True, text=True,
+                                  timeout=timeout, env=env)
+    except OSError as exc:
+        raise ScreenshotError(f'cannot read {rrd}: {exc.strerror}') from None
+    except subprocess.TimeoutExpired:
+        raise ScreenshotError(f'the headless viewer did not finish within {timeout:g} s') \
+            from None
+    if proc.returncode != 0 or not os.path.exists(png):
+        lines = [ln for ln in (proc.stderr + proc.stdout).splitlines()
+                 if 'panicked' in ln or 'Error' in ln or 'error' in ln]
+        hint = lines[0].strip() if lines else f'exit status {proc.returncode}'
+        if 'render context' in hint or 'graphics adapter' in hint:
+            hint += ' (no usable Vulkan driver: install mesa-vulkan-drivers)'
+        raise ScreenshotError(f'headless screenshot of {rrd} failed: {hint}')

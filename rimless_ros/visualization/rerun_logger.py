@@ -87,6 +87,7 @@ from rimless_ros.core.step_analysis import Theory
 from rimless_ros.visualization import style
 from rimless_ros.visualization.blueprint import (default_blueprint, log_phase_axes,
                                                  log_styles, TABS)
+from rimless_ros.visualization.impact_series import impact_rows
 from rimless_ros.visualization.rerun_io import (check_grpc_url, check_rrd_path,
                                                 save_recording, strips_array)
 from rimless_ros.visualization.sample_buffer import RowBuffer, SampleBuffer
@@ -274,7 +275,6 @@ class RerunLogger:
         """
         if self._rec is None or self.closed:
             return
-        rec = self._rec
         impact = record.impact
         run_id = str(record.run_id)
         params = record.params
@@ -598,48 +598,12 @@ class RerunLogger:
         return th
 
     def _log_impact_scalars(self, record: Any, analysis: Any, t: float) -> None:
-        impact = record.impact
-        step = impact.step
-
-        def add(path: str, value: Any) -> None:
-            # None / not finite = no point (e.g. no steady gait: no misleading line).
-            if value is not None and math.isfinite(float(value)):
-                self._rows.add(path, t, step, float(value))
-        add('stability/impact/theta_dot_minus', impact.theta_dot_minus)
-        add('stability/impact/theta_dot_plus', impact.theta_dot_plus)
-        add('stability/period/measured', impact.period)
-        th = self._theory(record.params, record.model)
-        add('stability/impact/theta_dot_minus_eq', th.theta_dot_minus_eq)
-        add('stability/impact/theta_dot_plus_eq', th.theta_dot_plus_eq)
-        if record.model != 'linear':
-            add('stability/period/linear_t_star', self._theory(record.params, 'linear').t_star)
-        a = analysis
-        if a is None:
-            # No analysis (a caller without the pipeline): the closed forms of
-            # the stance that ended, None where the model has no gait.
-            lines = (th.r_bar, th.q_bar, th.eigenvalue, th.t_star)
-        else:
-            lines = (a.r_bar_theory, a.q_bar_theory, a.eigenvalue_theory, a.t_star)
-        for path, value in zip(('stability/gain/r_bar/theory', 'stability/gain/q_bar/theory',
-                                'stability/gain/eigenvalue/theory', 'stability/period/theory'),
-                               lines):
-            add(path, value)
-        if a is None:
-            return
-        for name, theory_value in zip(('r_bar', 'q_bar', 'eigenvalue'), lines):
-            est = getattr(a, f'{name}_est', None)
-            add(f'stability/gain/{name}/estimate', est)
-            add(f'stability/gain/{name}/secant', getattr(a, f'{name}_secant', None))
-            if est is not None and theory_value is not None:
-                residual = abs(float(est) - float(theory_value))
-                if math.isfinite(residual) and residual > 0.0:
-                    add(f'stability/residual/{name}', math.log10(residual))
-        for side in ('minus', 'plus'):
-            err = getattr(a, f'step_error_{side}', None)
-            if err is not None and math.isfinite(err) and err != 0.0:
-                add(f'stability/step_error/{side}', math.log10(abs(err)))
-        # analysis.events (segment starts, gaps = lost steps, resets) are logged
-        # by the caller through log_event (rimless_ros.core.pipeline), not twice here.
+        """Buffer the impact-rate series of one impact (:func:`impact_rows`)."""
+        linear = (self._theory(record.params, 'linear') if record.model != 'linear'
+                  else None)
+        for path, value in impact_rows(record, analysis,
+                                       self._theory(record.params, record.model), linear):
+            self._rows.add(path, t, record.impact.step, value)
 
 
 def _int_or(value: Any, default: int) -> int:
