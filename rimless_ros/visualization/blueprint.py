@@ -99,7 +99,7 @@ def plot_ranges(params: Optional[WheelParams], model: str = 'nonlinear',
     ranges['energy_parts'] = (0.0, 1.5 * max(p_max, k_top))
     t_star = theory.step_period(params, model)
     if t_star is not None:
-        ranges['period'] = (0.0, 2.0 * t_star)
+        ranges['period'] = (0.0, 2.5 * t_star)
     return ranges
 
 
@@ -157,10 +157,12 @@ def default_blueprint(params: Optional[WheelParams] = None, model: str = 'nonlin
             series('/stability/impact', 'impact rates vs theta_dot^-+_eq [rad/s]', 'impact',
                    'RightTop')),
         rrb.Horizontal(
+            # Q_bar's theory line is cos(alpha) too: drawn once, as R_bar's.
             series('/stability/gain', 'gains vs cos(alpha), cos^2(alpha)', 'gain',
-                   'RightBottom', [f'/stability/gain/{name}/{kind}'
-                                   for name in ('r_bar', 'q_bar', 'eigenvalue')
-                                   for kind in ('estimate', 'theory')]),
+                   'LeftBottom', ['/stability/gain/r_bar/theory',
+                                  '/stability/gain/eigenvalue/theory']
+                   + [f'/stability/gain/{name}/estimate'
+                      for name in ('r_bar', 'q_bar', 'eigenvalue')]),
             series('/stability/residual', 'log10 |estimate - theory| of the gains',
                    'residual', 'RightTop'),
             series('/stability/period', 'step period vs theory [s]', 'period', 'RightBottom')),

@@ -63,7 +63,7 @@ from rimless_ros.visualization.plot2d import colormap, nice_ticks, Plot2D
 # The headless screenshots live in rerun_io; imported here for the callers.
 from rimless_ros.visualization.rerun_io import (check_unshare, save_recording,  # noqa: F401
                                                 screenshot, ScreenshotError)
-from rimless_ros.visualization.style import BLUE, DARK, lighter, ORANGE, RED, THEORY, VIOLET
+from rimless_ros.visualization.style import BLUE, DARK, lighter, ORANGE, RED, THEORY
 
 T_AXIS_SCALE = 0.35
 """Display scale of the T* axis of Fig. 6 (the mesh vertices keep T* in s)."""
@@ -300,16 +300,17 @@ def log_figures(rec: rr.RecordingStream, params: WheelParams, steps: int, grid: 
         t_nl = np.where(sweep['walks_nonlinear'], sweep['t_nonlinear'], np.nan)
         _log_map(rec, 'forming', sweep['alpha'], sweep['phi'], t_nl,
                  'nonlinear T [s]',
-                 curves=[('phi_min_nonlinear', sweep['phi_min_nonlinear'], RED,
+                 # Colours of the matplotlib figure: blue nonlinear, red linear.
+                 curves=[('phi_min_nonlinear', sweep['phi_min_nonlinear'], BLUE,
                           'phi_min nonlinear (passes mid-stance)'),
-                         ('phi_min_linear', sweep['phi_min_linear'], ORANGE,
+                         ('phi_min_linear', sweep['phi_min_linear'], RED,
                           'phi_min linear'),
-                         ('phi_max', sweep['phi_max'], VIOLET,
+                         ('phi_max', sweep['phi_max'], lighter(BLUE, 0.4),
                           'phi_max (leg force >= 0 at theta^-)')],
                  v_hi=1.5, phi_clip=0.5)
         rec.log('forming/example', rr.Points2D(
             [_map_xy(params.alpha, params.phi, sweep['alpha'], sweep['phi'], 0.5)],
-            colors=(255, 255, 255), radii=4.0, labels=['paper example'], show_labels=True),
+            colors=ORANGE, radii=4.0, labels=['paper example'], show_labels=True),
             static=True)
     return out
 
