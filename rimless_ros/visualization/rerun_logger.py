@@ -97,7 +97,8 @@ from rimless_ros.visualization.wheel_geometry import (ENERGY_ALIASES, ENERGY_KEY
                                                       wheel_geometry)
 
 MODES = ('off', 'file', 'grpc')
-DEFAULT_BATCH_SIZE = 2048
+DEFAULT_BATCH_SIZE = 8192
+"""Joint-state samples per send_columns (grpc mode also flushes every GRPC_MAX_LATENCY s)."""
 GRPC_FLUSH_TIMEOUT = 2.0
 """Longest wait [s] of close() for an unreachable viewer (Rerun adds ~5 s on disconnect)."""
 GRPC_MAX_LATENCY = 0.1
@@ -169,10 +170,13 @@ class RerunLogger:
         self.target = target
         rec = rr.RecordingStream(application_id, recording_id=recording_id,
                                  make_default=False, make_thread_default=False)
-        blueprint = default_blueprint(params, model, active_tab=active_tab)
         if mode == 'file':
-            save_recording(rec, target, blueprint)
+            # Without parameters the layout waits for them (_start_run sends it,
+            # close() at the latest): one blueprint per file, not two.
+            save_recording(rec, target, None if params is None else
+                           default_blueprint(params, model, active_tab=active_tab))
         else:
+            blueprint = default_blueprint(params, model, active_tab=active_tab)
             rec.connect_grpc(target, default_blueprint=blueprint)
         rec.set_log_time_enabled(False)
         self._rec = rec
@@ -378,6 +382,9 @@ class RerunLogger:
         if self._rec is not None:
             try:
                 self.flush()
+                if self._blueprint_params is None and self.mode == 'file':
+                    self._rec.send_blueprint(default_blueprint(active_tab=self.active_tab),
+                                             make_active=True, make_default=True)
             finally:
                 self.closed = True
                 try:
