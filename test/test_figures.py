@@ -182,3 +182,39 @@ def test_nice_ticks_and_colormap():
     rgb = plot2d.colormap(np.array([0.0, 1.0, np.nan]), 0.0, 1.0)
     assert tuple(rgb[0]) == (68, 1, 84) and tuple(rgb[1]) == (253, 231, 37)
     assert tuple(rgb[2]) == (235, 235, 235)
+
+
+@pytest.mark.parametrize('argv, message', [
+    ([], 'give --out DIR'),
+    (['--out', 'figs', '--png', '.'], '--png needs --rrd'),
+    (['--out', 'figs', '--formats', 'gif'], '--formats'),
+    (['--out', 'figs', '--rrd', 'x.rrd', '--formats', 'gif'], '--formats'),
+])
+def test_out_and_rrd_options_exit_2_with_one_line(argv, message, capsys, tmp_path, monkeypatch):
+    # --out (matplotlib) and --rrd (Rerun) are both optional, one of them required;
+    # bad input is refused before anything is written.
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(['figures'] + argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and '\n' not in err and 'Traceback' not in err
+    assert not (tmp_path / 'x.rrd').exists() and not (tmp_path / 'figs').exists()
+
+
+def test_paper_recording_has_one_tab_per_figure_with_images(paper):
+    rrd = paper[2]
+    from PIL import Image
+    import io
+    for name in figures.FIGURES:
+        blob = rrd.static_value(f'/images/{name}', 'EncodedImage:blob')
+        image = Image.open(io.BytesIO(bytes(np.asarray(blob[0], dtype=np.uint8))))
+        assert image.format == 'PNG' and image.width > 300, name
+        assert f'/captions/{name}' in rrd.entities
+    blueprint = figures.figures_blueprint()
+    tabs = blueprint.root_container
+    assert len(tabs.contents) == len(figures.FIGURES)
+    # Fig. 5 as a time series on the step timeline (hovering gives values):
+    # log10 |Delta theta_dot^-_i| at i = 1..steps.
+    steps, log_err = rrd.scalars('/fig5/series/linear/minus', timeline='step')
+    walk = figures.fast_start(PARAMS, 'linear', 20)
+    np.testing.assert_array_equal(steps, np.arange(1, 21))
+    np.testing.assert_allclose(log_err, np.log10(np.abs(walk['error_minus'])), rtol=1e-12)
