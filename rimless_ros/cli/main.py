@@ -221,7 +221,8 @@ def _write_sweep_csv(path: str, alpha: Any, phi: Any, maps: Dict[str, Any]) -> N
 EXTERNAL_COMMANDS = {
     'demo': ('rimless_ros.cli.demo',
              'run both ROS 2 nodes and show theory next to measurement'),
-    'figures': ('rimless_ros.cli.figures', "the paper's figures as a Rerun recording"),
+    'figures': ('rimless_ros.cli.figures',
+                "the paper's figures: static PDF/SVG/PNG (--out) and a Rerun recording (--rrd)"),
     'record': ('rimless_ros.cli.record',
                'record the simulator topics to a rosbag2 (MCAP) bag'),
     'replay': ('rimless_ros.cli.replay',
