@@ -5,18 +5,18 @@ Subcommands::
 
     rimless theory   --alpha A --phi P [--mass M --leg-length L --gravity G] [--json]
     rimless simulate --alpha A --phi P --steps N [--model nonlinear|linear]
-                     [--theta-dot0 V] [--json]
+                     [--theta-dot0 V] [--json | --jsonl]
     rimless sweep    --out FILE.csv|FILE.npz [grid options] [--json]
     rimless demo     ...   (ROS 2: simulator + analyzer, see rimless_ros.cli.demo)
     rimless figures  ...   (the paper's figures in Rerun, see rimless_ros.cli.figures)
     rimless record   ...   (rosbag2/MCAP recording, see rimless_ros.cli.record)
     rimless replay   ...   (offline analysis of a bag into Rerun, see rimless_ros.cli.replay)
 
-The last four live in their own modules, imported only when they run.  Bad
-arguments exit with status 2 and a one-line message on stderr; no traceback
-is ever shown (:func:`rimless_ros.cli.args.report_errors`).  JSON output
-has the documented keys (README) and uses ``null`` for quantities that do
-not exist.
+``simulate`` (:mod:`rimless_ros.cli.simulate`) and the last four live in
+their own modules, imported only when they run.  Bad arguments exit with
+status 2 and a one-line message on stderr; no traceback is ever shown
+(:func:`rimless_ros.cli.args.report_errors`).  JSON output has the
+documented keys (README) and uses ``null`` for quantities that do not exist.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ from types import ModuleType
 from typing import Any, Dict, Iterable, List, Optional, Sequence
 
 from rimless_ros.cli.args import (add_physics_arguments, finite_float, format_table,
-                                  format_value, non_negative_int, params_from_args, Parser,
+                                  format_value, params_from_args, Parser,
                                   positive_int, print_json, report_errors, UsageError)
-from rimless_ros.core.params import MODELS, WheelParams
+from rimless_ros.core.params import WheelParams
 from rimless_ros.core.reporting import dumps, missing_dependency, one_line
 
 
@@ -71,43 +71,6 @@ def cmd_theory(args: argparse.Namespace) -> int:
           f'm = {params.mass:g} kg, l = {params.leg_length:g} m, g = {params.gravity:g} m/s^2')
     rows = [(desc, unit, lin.get(key), nl.get(key)) for key, desc, unit in THEORY_ROWS]
     print(format_table(rows, ['quantity', 'unit', 'linear', 'nonlinear']))
-    return 0
-
-
-# ---------------------------------------------------------------------------
-# simulate
-# ---------------------------------------------------------------------------
-
-def cmd_simulate(args: argparse.Namespace) -> int:
-    """``rimless simulate``: the exact hybrid simulation for N impacts."""
-    from rimless_ros.core import hybrid as model
-    params = params_from_args(args)
-    result = model.simulate(params, args.model, args.steps, args.theta_dot0)
-    impacts = [i.as_dict() for i in result.impacts]
-    for row in impacts:
-        for key in ('alpha', 'phi', 'alpha_next', 'phi_next'):
-            row.pop(key)
-    out: Dict[str, Any] = {
-        'params': dict(params.as_dict(), model=result.model, theta_dot0=result.theta_dot0,
-                       steps=args.steps),
-        'status': result.status,
-        'reason': result.reason,
-        'rest_time': result.rest_time,
-        'flight': result.flight,
-        'impacts': impacts,
-    }
-    if args.json:
-        print_json(out)
-        return 0
-    print(f'{result.model} rimless wheel, alpha = {params.alpha:.10g} rad, '
-          f'phi = {params.phi:.10g} rad, theta_dot0 = {result.theta_dot0:.10g} rad/s')
-    header = ['step', 'time [s]', 'theta- [rad]', 'theta_dot- [rad/s]', 'theta+ [rad]',
-              'theta_dot+ [rad/s]', 'period [s]', 'direction']
-    rows = [(i['step'], i['time'], i['theta_minus'], i['theta_dot_minus'], i['theta_plus'],
-             i['theta_dot_plus'], i['period'], i['direction']) for i in impacts]
-    if rows:
-        print(format_table(rows, header))
-    print(f'status: {result.status} ({result.reason})')
     return 0
 
 
@@ -219,6 +182,7 @@ def _write_sweep_csv(path: str, alpha: Any, phi: Any, maps: Dict[str, Any]) -> N
 # that ``rimless --help`` and ``rimless theory`` load neither rclpy nor rerun):
 # name -> (module with configure_parser(parser) and run(args) -> int, help).
 EXTERNAL_COMMANDS = {
+    'simulate': ('rimless_ros.cli.simulate', 'exact hybrid simulation (streamed JSON)'),
     'demo': ('rimless_ros.cli.demo',
              'run both ROS 2 nodes and show theory next to measurement'),
     'figures': ('rimless_ros.cli.figures', "the paper's figures as a Rerun recording"),
@@ -247,19 +211,6 @@ def build_parser(configure: Optional[Iterable[str]] = None) -> argparse.Argument
     add_physics_arguments(p)
     p.add_argument('--json', action='store_true', help='machine-readable output')
     p.set_defaults(func=cmd_theory)
-
-    p = sub.add_parser('simulate', help='exact hybrid simulation')
-    add_physics_arguments(p)
-    p.add_argument('--steps', type=non_negative_int, required=True,
-                   help='number of impacts to simulate')
-    p.add_argument('--model', choices=MODELS, default='nonlinear',
-                   help='stance model (nonlinear)')
-    p.add_argument('--theta-dot0', type=finite_float, default=None,
-                   help='initial rate [rad/s] >= 0 at theta = phi - alpha/2 (default: '
-                        'theta_dot^+_eq + min(theta_dot^+_eq, v_max - theta_dot^+_eq)/2, '
-                        'i.e. up to 1.5x the steady rate while keeping the leg on the ground)')
-    p.add_argument('--json', action='store_true', help='machine-readable output')
-    p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser('sweep', help='maps of T*, nonlinear period, gait existence')
     p.add_argument('--out', required=True, help='output .csv, or .npz (+ .json summary)')
