@@ -277,6 +277,21 @@ def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
             and flow.margin(model, omega, hi, theta_dot) < 0.0)
 
 
+def log_cos(alpha: float) -> float:
+    """
+    Return ln cos(alpha) for alpha in (0, pi/2), accurate at both ends.
+
+    ln cos(alpha) = 0.5 ln(1 - sin^2(alpha)) = 0.5 log1p(-sin^2(alpha)) has no
+    cancellation for nearly round wheels (alpha -> 0), but within ~1e-8 rad of
+    pi/2 sin^2(alpha) rounds to 1 and log1p(-1) is a domain error (issue 8);
+    there cos(alpha) itself is accurate to round-off (and > 0 for every float
+    below pi/2), so ln cos(alpha) is taken directly.
+    """
+    if alpha < math.pi / 4.0:
+        return 0.5 * math.log1p(-math.sin(alpha) ** 2)
+    return math.log(math.cos(alpha))
+
+
 MAX_BOUNCES = 200_000
 """Rocking bounces summed exactly by :func:`rocking_rest_time`; beyond, the small-speed tail."""
 
@@ -300,7 +315,7 @@ def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: floa
     lo, hi = params.theta_plus, params.theta_minus
     first, second = (lo, hi) if theta == lo else (hi, lo)
     sin2 = math.sin(alpha) ** 2
-    log_ratio = 0.5 * math.log1p(-sin2)  # ln cos(alpha), accurate for tiny alpha
+    log_ratio = log_cos(alpha)
     v0 = abs(speed)
     floor = REST_SPEED_FRACTION * omega
     needed = math.log(v0 / floor) / -log_ratio if v0 > floor else 0.0
@@ -517,12 +532,13 @@ class HybridSimulator:
         omega = p.omega
         n = int(max_impacts)
         cos_a = math.cos(p.alpha)
-        # 1 - epsilon = sin^2(alpha) and epsilon^k = exp(k log1p(-sin^2(alpha))):
-        # no cancellation for nearly round wheels (alpha -> 0, cos(alpha) -> 1).
+        # 1 - epsilon = sin^2(alpha) and epsilon^k = exp(2 k ln cos(alpha)) with
+        # :func:`log_cos`: no cancellation for nearly round wheels (alpha -> 0),
+        # no domain error next to alpha = pi/2.
         sin2 = math.sin(p.alpha) ** 2
         rise = flow.speed_squared_at(self.model, omega, p.theta_plus, 0.0, p.theta_minus)
         v1_sq = st.theta_dot_end * st.theta_dot_end
-        k_log_eps = np.arange(n, dtype=float) * math.log1p(-sin2)
+        k_log_eps = np.arange(n, dtype=float) * (2.0 * log_cos(p.alpha))
         # v_k^2 = eps^k v_1^2 + rise (1 - eps^k) / (1 - eps): two positive terms
         # (downhill), 1 - eps^k = -expm1(k log eps), so no cancellation even
         # when s_eq = rise / sin^2(alpha) is huge.  On uphill slopes (rise < 0)

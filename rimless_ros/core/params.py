@@ -20,6 +20,19 @@ ALPHA_RANGE = (0.0, math.pi / 2.0)
 """Open interval of valid inter-leg angles alpha [rad]."""
 
 
+SCALE_RANGE = (1e-100, 1e100)
+"""
+Closed range of mass [kg], leg_length [m] and gravity [m/s^2].
+
+Each of m, l, g in [1e-100, 1e100] keeps everything the model computes from
+them finite and normal in float64 (whose range is about 1e-308 to 1e308):
+omega = sqrt(g/l) in [1e-100, 1e100] 1/s, omega^2, theta_dot^2 at rates of
+order omega, stance times of order 1/omega, the energies m g l and the
+forces m g within 1e-300 to 1e300.  Without it g = 1e308 with l = 1e-308 was
+accepted and omega overflowed to inf (issue 8).
+"""
+
+
 class ParameterError(ValueError):
     """A parameter value is invalid; the message names it and its valid range."""
 
@@ -51,6 +64,22 @@ def check_positive(name: str, value: Any, unit: str) -> float:
     value = check_finite(name, value)
     if value <= 0.0:
         raise ParameterError(f'{name} must be in (0, inf) {unit}, got {value!r}')
+    return value
+
+
+def check_scale(name: str, value: Any, unit: str) -> float:
+    """
+    Return a mass, leg length or gravity as float if in :data:`SCALE_RANGE`, else raise.
+
+    The message names the value, the range and why (omega = sqrt(g/l) and
+    the energies m g l must stay finite in float64).
+    """
+    value = check_positive(name, value, unit)
+    lo, hi = SCALE_RANGE
+    if not lo <= value <= hi:
+        raise ParameterError(
+            f'{name} must be in [{lo:g}, {hi:g}] {unit} (so that omega = sqrt(g/l), m g l '
+            f'and every energy stay finite in float64), got {value!r}')
     return value
 
 
@@ -94,11 +123,13 @@ class WheelParams:
     phi:
         Slope angle [rad], |phi| < pi/2 - alpha/2; positive is downhill.
     mass:
-        Point mass m at the hub [kg], > 0.
+        Point mass m at the hub [kg], in [1e-100, 1e100] (:data:`SCALE_RANGE`).
     leg_length:
-        Leg length l [m], > 0.
+        Leg length l [m], in [1e-100, 1e100].
     gravity:
-        Gravitational acceleration g [m/s^2], > 0.
+        Gravitational acceleration g [m/s^2], in [1e-100, 1e100]; so
+        omega = sqrt(g/l) lies in [1e-100, 1e100] 1/s and m g l in
+        [1e-300, 1e300] J, finite and normal in float64.
 
     """
 
@@ -113,11 +144,11 @@ class WheelParams:
         alpha = check_alpha(self.alpha)
         object.__setattr__(self, 'alpha', alpha)
         object.__setattr__(self, 'phi', check_phi(self.phi, alpha))
-        object.__setattr__(self, 'mass', check_positive('mass', self.mass, 'kg'))
+        object.__setattr__(self, 'mass', check_scale('mass', self.mass, 'kg'))
         object.__setattr__(
-            self, 'leg_length', check_positive('leg_length', self.leg_length, 'm'))
+            self, 'leg_length', check_scale('leg_length', self.leg_length, 'm'))
         object.__setattr__(
-            self, 'gravity', check_positive('gravity', self.gravity, 'm/s^2'))
+            self, 'gravity', check_scale('gravity', self.gravity, 'm/s^2'))
 
     @property
     def omega(self) -> float:
