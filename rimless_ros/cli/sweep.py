@@ -1,0 +1,213 @@
+"""
+``rimless sweep``: maps of T*, the nonlinear period and gait existence over (alpha, phi).
+
+The maps are computed row chunk by row chunk into preallocated arrays
+(:func:`rimless_ros.core.theory.sweep`) and written at the speed they are
+computed:
+
+* ``.npz``: the arrays as they are (``np.savez``, no zlib; ``--compress``
+  for ``np.savez_compressed``), plus a ``.json`` summary;
+* ``.csv``: long format, one row per cell, built by a vectorized formatter
+  (:mod:`rimless_ros.cli.float_text`: 17 significant digits, reads back to
+  the same floats) in chunks of :data:`CSV_CHUNK_CELLS` cells.
+
+A grid that needs more than :data:`SWEEP_MEMORY_CAP` bytes of maps
+(:data:`SWEEP_BYTES_PER_CELL` per cell) is refused with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from typing import Any, BinaryIO, Dict, List, Optional
+
+import numpy as np
+
+from rimless_ros.cli.args import (add_physics_arguments, finite_float, format_value,
+                                  positive_int, print_json, UsageError)
+from rimless_ros.core.params import WheelParams
+from rimless_ros.core.reporting import dumps
+
+SWEEP_FIELDS = ('phi_min_linear', 'phi_min_nonlinear', 'phi_max', 'F', 't_star',
+                't_nonlinear', 'walks_linear', 'walks_nonlinear')
+ALPHA_FIELDS = SWEEP_FIELDS[:3]
+"""Maps over alpha only (1-D); the others are over alpha x phi (2-D)."""
+
+SWEEP_BYTES_PER_CELL = 3 * 8 + 2 * 1
+"""Bytes of maps per grid cell: F, t_star, t_nonlinear (float64), walks_* (bool)."""
+
+SWEEP_MEMORY_CAP = 2 ** 30
+"""Largest memory [bytes] the maps may take (1 GiB: about 41 M cells, e.g. 6400 x 6400)."""
+
+SWEEP_MAX_CELLS = SWEEP_MEMORY_CAP // SWEEP_BYTES_PER_CELL
+"""Largest --alpha-n x --phi-n accepted."""
+
+COMPUTE_CHUNK_CELLS = 200_000
+"""Cells per :func:`theory.sweep` call (bounds its temporaries)."""
+
+CSV_CHUNK_CELLS = 16_384
+"""Cells formatted per CSV chunk (about 3.4 MB of text buffer, cache-friendly)."""
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    """Add the ``sweep`` options to ``p``."""
+    p.add_argument('--out', required=True, help='output .csv, or .npz (+ .json summary)')
+    p.add_argument('--alpha-min', type=finite_float, default=0.01, help='[rad] (0.01)')
+    p.add_argument('--alpha-max', type=finite_float, default=math.pi / 2.0 - 0.01,
+                   help='[rad] (pi/2 - 0.01)')
+    p.add_argument('--alpha-n', type=positive_int, default=200, help='grid points (200)')
+    p.add_argument('--phi-min', type=finite_float, default=0.001, help='[rad] (0.001)')
+    p.add_argument('--phi-max', type=finite_float, default=1.0, help='[rad] (1.0)')
+    p.add_argument('--phi-n', type=positive_int, default=200, help='grid points (200)')
+    add_physics_arguments(p, slope=False)
+    p.add_argument('--compress', action='store_true',
+                   help='.npz with zlib (smaller, several times slower to write)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.add_argument('--json', action='store_true', help='summary as JSON')
+
+
+def check_grid(alpha_n: int, phi_n: int) -> None:
+    """Refuse a grid whose maps exceed :data:`SWEEP_MEMORY_CAP` (one-line UsageError)."""
+    cells = alpha_n * phi_n
+    if cells > SWEEP_MAX_CELLS:
+        raise UsageError(
+            f'--alpha-n x --phi-n = {alpha_n} x {phi_n} = {cells} cells is more than '
+            f'{SWEEP_MAX_CELLS} (the maps take {SWEEP_BYTES_PER_CELL} bytes per cell, at '
+            f'most {SWEEP_MEMORY_CAP // 2 ** 20} MiB in memory)')
+
+
+def compute_maps(alpha: np.ndarray, phi: np.ndarray, omega: float,
+                 quiet: bool = True) -> Dict[str, np.ndarray]:
+    """Return the :data:`SWEEP_FIELDS` maps, filled chunk by chunk into preallocated arrays."""
+    from rimless_ros.cli.progress import progress_bar
+    from rimless_ros.core import theory
+    na, nph = len(alpha), len(phi)
+    maps: Dict[str, np.ndarray] = {}
+    rows = max(1, COMPUTE_CHUNK_CELLS // max(1, nph))
+    with progress_bar('sweep', total=na, unit='row', enabled=not quiet) as bar:
+        for start in range(0, na, rows):
+            chunk = theory.sweep(alpha[start:start + rows], phi, omega)
+            for key in SWEEP_FIELDS:
+                value = chunk[key]
+                if key not in maps:
+                    shape = (na,) if key in ALPHA_FIELDS else (na, nph)
+                    maps[key] = np.empty(shape, dtype=value.dtype)
+                maps[key][start:start + len(value)] = value
+            bar.update(len(chunk['phi_max']))
+    return maps
+
+
+def run(args: argparse.Namespace) -> int:
+    """``rimless sweep``: maps of T*, the nonlinear period and gait existence."""
+    for alpha in (args.alpha_min, args.alpha_max):
+        WheelParams(alpha=alpha, phi=0.0, mass=args.mass, leg_length=args.leg_length,
+                    gravity=args.gravity)
+    if not args.alpha_min < args.alpha_max:
+        raise UsageError(f'--alpha-min ({args.alpha_min}) must be < --alpha-max '
+                         f'({args.alpha_max})')
+    if not args.phi_min < args.phi_max:
+        raise UsageError(f'--phi-min ({args.phi_min}) must be < --phi-max ({args.phi_max})')
+    if not args.phi_min >= 0.0 or not args.phi_max < math.pi / 2.0:
+        raise UsageError(f'--phi-min/--phi-max must lie in [0, pi/2) rad, got '
+                         f'{args.phi_min}, {args.phi_max}')
+    check_grid(args.alpha_n, args.phi_n)
+    out = args.out
+    if not (out.endswith('.csv') or out.endswith('.npz')):
+        raise UsageError(f'--out must end in .csv or .npz, got {out!r}')
+    out_dir = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise UsageError(f'cannot write {out!r}: directory {out_dir!r} does not exist or is '
+                         'not writable')
+    omega = math.sqrt(args.gravity / args.leg_length)
+    alpha = np.linspace(args.alpha_min, args.alpha_max, args.alpha_n)
+    phi = np.linspace(args.phi_min, args.phi_max, args.phi_n)
+    maps = compute_maps(alpha, phi, omega, quiet=args.quiet)
+    summary = sweep_summary(alpha, phi, maps)
+    summary.update(out=out, omega=omega, gravity=args.gravity, leg_length=args.leg_length)
+    try:
+        if out.endswith('.npz'):
+            write_npz(out, alpha, phi, maps, compress=args.compress)
+            with open(out[:-4] + '.json', 'w') as fh:
+                fh.write(dumps(summary, indent=2))
+        else:
+            with open(out, 'wb') as fh:
+                write_csv(fh, alpha, phi, maps)
+    except OSError as exc:
+        raise UsageError(f'cannot write {out!r}: {exc.strerror}') from None
+    if args.json:
+        print_json(summary)
+    else:
+        print(f'wrote {out}: {len(alpha)} x {len(phi)} grid')
+        for key, value in summary.items():
+            print(f'  {key}: {format_value(value)}')
+    return 0
+
+
+def sweep_summary(alpha: Any, phi: Any, maps: Dict[str, Any]) -> Dict[str, Any]:
+    """Summarize a sweep: counts and ranges (JSON-ready)."""
+    exists = maps['phi_min_nonlinear'] < maps['phi_max']
+    alpha_crit: Optional[float] = None
+    if exists.any() and not exists.all():
+        alpha_crit = float(alpha[np.nonzero(exists)[0].max()])
+
+    def rng(a: Any) -> List[Optional[float]]:
+        finite = a[np.isfinite(a)]
+        return [float(finite.min()), float(finite.max())] if finite.size else [None, None]
+    return {
+        'alpha_n': int(len(alpha)), 'phi_n': int(len(phi)),
+        'alpha_range': [float(alpha[0]), float(alpha[-1])],
+        'phi_range': [float(phi[0]), float(phi[-1])],
+        'cells_walking_linear': int(maps['walks_linear'].sum()),
+        'cells_walking_nonlinear': int(maps['walks_nonlinear'].sum()),
+        't_star_range': rng(maps['t_star']),
+        't_nonlinear_range': rng(maps['t_nonlinear']),
+        'largest_alpha_with_forming_interval': alpha_crit,
+    }
+
+
+def write_npz(path: str, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.ndarray],
+              compress: bool = False) -> None:
+    """Write the grid and maps as an ``.npz`` (zlib only with ``compress``)."""
+    save = np.savez_compressed if compress else np.savez
+    save(path, alpha=alpha, phi=phi, **maps)
+
+
+def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
+              maps: Dict[str, np.ndarray]) -> None:
+    """
+    Write the long-format CSV: a header, then one row per cell (alpha-major).
+
+    Columns: alpha, phi, the :data:`SWEEP_FIELDS` (walks_* as 0/1).  Each
+    value is formatted once: the alpha and phi columns and the 1-D maps per
+    grid line, the 2-D float maps per chunk of :data:`CSV_CHUNK_CELLS` cells
+    (:func:`float_text.format_floats`); the rows are laid out as one NUL-padded
+    byte matrix per chunk and written without the padding.
+    """
+    from rimless_ros.cli import float_text
+    fh.write((','.join(('alpha', 'phi') + SWEEP_FIELDS) + '\n').encode())
+    per_alpha = [float_text.format_floats(alpha)] + [
+        float_text.format_floats(maps[k]) for k in ALPHA_FIELDS]
+    phi_text = float_text.format_floats(phi)
+    w = float_text.WIDTH
+    nph = len(phi)
+    # Row layout: alpha, phi, 3 alpha maps, 3 float maps (WIDTH each), 2 flags.
+    width = 8 * (w + 1) + 2 * 2
+    cells = len(alpha) * nph
+    for start in range(0, cells, CSV_CHUNK_CELLS):
+        idx = np.arange(start, min(cells, start + CSV_CHUNK_CELLS))
+        ia, ip = np.divmod(idx, nph)
+        row = np.zeros((idx.size, width), dtype=np.uint8)
+        fields = [per_alpha[0][ia], phi_text[ip]] + [t[ia] for t in per_alpha[1:]] + [
+            float_text.format_floats(maps[k].reshape(-1)[start:start + idx.size])
+            for k in ('F', 't_star', 't_nonlinear')]
+        for k, text in enumerate(fields):
+            row[:, k * (w + 1):k * (w + 1) + w] = text
+            row[:, k * (w + 1) + w] = ord(',')
+        flags = 8 * (w + 1)
+        row[:, flags] = maps['walks_linear'].reshape(-1)[start:start + idx.size] + ord('0')
+        row[:, flags + 1] = ord(',')
+        row[:, flags + 2] = maps['walks_nonlinear'].reshape(-1)[start:start + idx.size] + \
+            ord('0')
+        row[:, flags + 3] = ord('\n')
+        fh.write(float_text.compact(row))
