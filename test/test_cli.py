@@ -11,7 +11,7 @@ from rimless_ros.core import hybrid as model
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 
-from ros_helpers import run_rimless
+from ros_helpers import child_env, executable_command, run_rimless
 
 
 def rimless(*args, check=True):
@@ -132,6 +132,18 @@ def test_sweep_csv_and_npz(tmp_path):
     (['sweep', '--out', '/nonexistent-dir/m.csv', '--alpha-n', '3', '--phi-n', '3'],
      'cannot write'),
     (['sweep', '--out', 'm.csv', '--alpha-min', '1', '--alpha-max', '0.5'], 'must be <'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--gravity', '1e308',
+      '--leg-length', '1e-308'], 'leg_length must be in [1e-100, 1e+100] m (so that omega'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--gravity', '1e101'],
+     'gravity must be in [1e-100, 1e+100] m/s^2'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '1' + '0' * 19],
+     'at most 100000 steps); use --json or --jsonl'),
+    (['simulate', '--alpha', '0.5', '--phi', '0.1', '--steps', '2', '--json', '--jsonl'],
+     'not allowed with argument'),
+    (['sweep', '--out', 'm.npz', '--alpha-n', '100000', '--phi-n', '100000'],
+     '= 10000000000 cells is more than 41297762 (the maps take 26 bytes per cell'),
+    (['sweep', '--out', 'm.csv', '--gravity', '1e308', '--leg-length', '1e-308'],
+     'leg_length must be in [1e-100, 1e+100] m'),
     (['bogus'], 'invalid choice'),
 ])
 def test_bad_input_exits_2_with_one_line(args, needle, tmp_path, rimless_cli):
@@ -230,3 +242,111 @@ def test_help_imports_no_heavy_module():
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == '[]'
+
+
+IMPACT_KEYS = {'step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
+               'theta_dot_plus', 'period', 'direction'}
+
+
+@pytest.mark.parametrize('args', [
+    ('--alpha', math.pi / 4, '--phi', 0.066, '--theta-dot0', 2.5, '--steps', 300),
+    ('--alpha', 1.0, '--phi', 0.05, '--theta-dot0', 0.1, '--steps', 5),
+    ('--alpha', 0.5, '--phi', 0.1, '--theta-dot0', 3.0, '--steps', 5),
+    ('--alpha', 0.5, '--phi', 0.1, '--steps', 0),
+])
+def test_simulate_jsonl_matches_json_and_the_core(args):
+    """--jsonl: one impact object per line, then the summary; same values as --json."""
+    whole = json.loads(rimless('simulate', *args, '--json').stdout)
+    lines = rimless('simulate', *args, '--jsonl').stdout.splitlines()
+    impacts = [json.loads(line) for line in lines[:-1]]
+    summary = json.loads(lines[-1])
+    assert all(set(i) == IMPACT_KEYS for i in impacts)
+    assert set(summary) == {'params', 'status', 'reason', 'rest_time', 'flight',
+                            'impact_count'}
+    assert impacts == whole['impacts']
+    assert summary['impact_count'] == len(impacts)
+    for key in ('params', 'status', 'reason', 'rest_time', 'flight'):
+        assert summary[key] == whole[key]
+    values = dict(zip(args[::2], args[1::2]))
+    ref = model.simulate(WheelParams(values['--alpha'], values['--phi']), 'nonlinear',
+                         values['--steps'], values.get('--theta-dot0'))
+    assert summary['status'] == ref.status and summary['rest_time'] == ref.rest_time
+    for name in ('time', 'theta_dot_minus', 'period'):  # exact: floats as repr
+        assert [i[name] for i in impacts] == list(ref.column(name))
+    assert [i['direction'] for i in impacts] == [i.direction for i in ref.impacts]
+    # Compact: no space outside the reason text.
+    assert ' ' not in ''.join(lines[:-1])
+
+
+def test_simulate_json_streams_a_twenty_digit_step_count():
+    """Output starts at once and memory does not depend on --steps: read, then stop it."""
+    proc = subprocess.Popen(
+        executable_command('rimless') + ['simulate', '--alpha', '0.5', '--phi', '0.1',
+                                         '--steps', '9' * 20, '--jsonl'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(None))
+    try:
+        lines = [proc.stdout.readline() for _ in range(20000)]
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+        proc.stdout.close()
+        proc.stderr.close()
+    assert [json.loads(line)['step'] for line in lines] == list(range(1, 20001))
+
+
+@pytest.mark.parametrize('alpha', ['1.57079632679', repr(math.nextafter(math.pi / 2, 0))])
+def test_simulate_alpha_next_to_pi_half(alpha):
+    """Issue 8: a math domain error in the rest time formula, now at rest."""
+    out = json.loads(rimless('simulate', '--alpha', alpha, '--phi', 0, '--steps', 5,
+                             '--theta-dot0', 0.5, '--json').stdout)
+    assert out['status'] == 'at_rest'
+    assert out['rest_time'] > out['impacts'][-1]['time']
+    proc = rimless('simulate', '--alpha', alpha, '--phi', 0, '--steps', 5)
+    assert 'status: at_rest' in proc.stdout or 'status: flight' in proc.stdout
+
+
+def test_sweep_csv_reads_back_exactly_and_npz_compress(tmp_path):
+    csv, npz, npz_z = tmp_path / 'm.csv', tmp_path / 'm.npz', tmp_path / 'z.npz'
+    grid = ('--alpha-n', 23, '--phi-n', 17, '--quiet')
+    rimless('sweep', '--out', csv, *grid)
+    rimless('sweep', '--out', npz, *grid)
+    rimless('sweep', '--out', npz_z, '--compress', *grid)
+    data = np.genfromtxt(csv, delimiter=',', names=True)
+    maps, zipped = np.load(npz), np.load(npz_z)
+    a, p = np.meshgrid(maps['alpha'], maps['phi'], indexing='ij')
+    np.testing.assert_array_equal(data['alpha'], a.ravel())
+    np.testing.assert_array_equal(data['phi'], p.ravel())
+    for key in ('F', 't_star', 't_nonlinear', 'walks_linear', 'walks_nonlinear'):
+        np.testing.assert_array_equal(data[key], maps[key].ravel().astype(float))
+        np.testing.assert_array_equal(zipped[key], maps[key])
+    for key in ('phi_min_linear', 'phi_min_nonlinear', 'phi_max'):
+        np.testing.assert_array_equal(data[key], np.repeat(maps[key], 17))
+    assert npz_z.stat().st_size < npz.stat().st_size
+
+
+def test_float_text_reads_back_to_the_same_floats():
+    from rimless_ros.cli import float_text
+    rng = np.random.default_rng(9)
+    x = np.concatenate([
+        rng.standard_normal(20000) * 10.0 ** rng.integers(-300, 300, 20000),
+        np.frombuffer(rng.bytes(8 * 20000), dtype=np.float64),  # any bit pattern
+        10.0 ** np.arange(-300, 301), np.linspace(0.01, 1.56, 1000),
+        [0.0, -0.0, math.nan, math.inf, -math.inf, 5e-324, 2.2250738585072014e-308,
+         1.7976931348623157e308, 0.1, 1 / 3, 2.5, 1e16, 1e17, 9.999999999999999e16]])
+    rows = np.concatenate([float_text.format_floats(x), np.full((x.size, 1), ord('\n'),
+                                                                np.uint8)], axis=1)
+    text = float_text.compact(rows).decode().splitlines()
+    back = np.array([float(t) for t in text])
+    assert np.array_equal(back, x, equal_nan=True)
+    assert np.array_equal(np.signbit(back[~np.isnan(x)]), np.signbit(x[~np.isnan(x)]))
+    # The digits are the correctly rounded 17 of C's '%.16e' (trailing zeros dropped).
+
+    def c_style(v):
+        mantissa, exponent = ('%.16e' % v).split('e')
+        mantissa = mantissa.rstrip('0').rstrip('.')
+        return mantissa if int(exponent) == 0 else f'{mantissa}e{exponent}'
+    regular = np.isfinite(x) & (np.abs(x) >= 1e-280) & (np.abs(x) <= 1e280)
+    assert [t for t, r in zip(text, regular) if r] == [c_style(v) for v in x[regular]]
+    assert text[-14:-9] == ['0', '-0', 'nan', 'inf', '-inf']
+    assert text[-6:] == ['1.0000000000000001e-01', '3.3333333333333331e-01', '2.5', '1e+16',
+                         '1e+17', '9.9999999999999984e+16']

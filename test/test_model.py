@@ -456,3 +456,138 @@ def test_halt_time_and_joint_samples():
     theta, wheel, theta_dot = st.sample_joint(t)
     np.testing.assert_allclose(wheel - theta, st.wheel_offset, rtol=1e-14)
     assert st.wheel_offset == pytest.approx(p.alpha, rel=1e-15)  # one forward step
+
+
+# ---------------------------------------------------------------------------
+# Issue 8: every value inside a documented range runs
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('alpha', [1.57079632679, math.nextafter(math.pi / 2, 0.0)])
+@pytest.mark.parametrize('m', MODELS)
+def test_alpha_next_to_pi_half_comes_to_rest(alpha, m):
+    """sin^2(alpha) rounds to 1 there: the rest time must not take log1p(-1)."""
+    p = WheelParams(alpha, 0.0)
+    result = model.simulate(p, m, 5, theta_dot0=0.5)
+    assert result.status == 'at_rest'
+    impact = result.impacts[-1]
+    # One impact, then bounces at v_k = |theta_dot^+| cos(alpha)^k, far below
+    # omega: the small-speed excursion time 2 v / (omega^2 |sin theta|) (|theta|
+    # linear) summed over k is 2 v_0 / (omega^2 s (1 - cos(alpha))) with
+    # s = sin(alpha/2) at both feet (phi = 0); relative error O(v^2/omega^2).
+    lever = math.sin(alpha / 2) if m == 'nonlinear' else alpha / 2
+    v0 = abs(impact.theta_dot_plus)
+    assert v0 == pytest.approx(math.cos(alpha) * abs(impact.theta_dot_minus), rel=1e-15)
+    expected = 2 * v0 / (p.omega ** 2 * lever * (1 - math.cos(alpha)))
+    assert result.rest_time - impact.time == pytest.approx(expected, rel=1e-12)
+
+
+def test_log_cos_is_accurate_at_both_ends():
+    for alpha in (1e-9, 1e-4, 0.3, 1.2, 1.57079632679, math.nextafter(math.pi / 2, 0.0)):
+        expected = math.log(math.cos(alpha)) if alpha > 0.1 else math.log1p(
+            -math.sin(alpha) ** 2) / 2
+        assert model.log_cos(alpha) == pytest.approx(expected, rel=1e-15)
+    assert model.log_cos(1e-9) == pytest.approx(-0.5e-18, rel=1e-12)  # -alpha^2/2
+
+
+@pytest.mark.parametrize('kwargs,needle', [
+    ({'gravity': 1e308, 'leg_length': 1e-308}, 'leg_length must be in [1e-100, 1e+100] m'),
+    ({'gravity': 1e101}, 'gravity must be in [1e-100, 1e+100] m/s^2'),
+    ({'mass': 1e-101}, 'mass must be in [1e-100, 1e+100] kg'),
+    ({'mass': 1e200, 'gravity': 1e200}, 'mass must be in [1e-100, 1e+100] kg'),
+])
+def test_scales_keep_omega_and_energies_finite(kwargs, needle):
+    with pytest.raises(ParameterError) as err:
+        WheelParams(0.5, 0.1, **kwargs)
+    assert needle in str(err.value)
+    assert 'omega = sqrt(g/l)' in str(err.value)
+    assert repr(next(v for k, v in kwargs.items() if k in str(err.value))) in str(err.value)
+
+
+@pytest.mark.parametrize('mass,leg_length,gravity', [
+    (1e100, 1e-100, 1e100), (1e-100, 1e100, 1e-100), (1e100, 1e100, 1e100)])
+def test_extreme_scales_inside_the_range_simulate_finitely(mass, leg_length, gravity):
+    p = WheelParams(math.pi / 6, 0.1, mass, leg_length, gravity)
+    assert p.omega == pytest.approx(math.sqrt(gravity / leg_length), rel=1e-15)
+    assert math.isfinite(p.omega) and math.isfinite(p.p_max) and p.p_max > 0
+    for m in MODELS:
+        result = model.simulate(p, m, 50)
+        assert result.status == 'walking'
+        # The period scales as 1/omega: omega T equals that of the unit wheel.
+        unit = model.simulate(WheelParams(math.pi / 6, 0.1, gravity=1.0), m, 50)
+        np.testing.assert_allclose(result.column('period') * p.omega,
+                                   unit.column('period'), rtol=1e-11)
+        energy = theory.kinetic_energy(p, float(result.column('theta_dot_minus')[-1]))
+        assert math.isfinite(energy) and energy > 0
+
+
+def test_random_values_inside_every_documented_range_never_crash():
+    """A seeded sweep of alpha, phi, m, l, g, theta_dot0, model and steps near the edges too."""
+    rng = np.random.default_rng(8)
+
+    def near(lo, hi):
+        # a third each: near lo, near hi, uniform (distances 1e-16 to 1 of the width)
+        u = rng.random()
+        if u < 1 / 3:
+            return lo + (hi - lo) * 10.0 ** rng.uniform(-16, 0)
+        if u < 2 / 3:
+            return hi - (hi - lo) * 10.0 ** rng.uniform(-16, 0)
+        return rng.uniform(lo, hi)
+    ran = 0
+    for _ in range(400):
+        alpha = near(0.0, math.pi / 2)
+        limit = math.pi / 2 - alpha / 2
+        phi = near(-limit, limit)
+        if not (0.0 < alpha < math.pi / 2 and abs(phi) < limit):
+            continue  # rounding put it on the open boundary
+        mass, leg_length, gravity = 10.0 ** rng.uniform(-100, 100, 3)
+        p = WheelParams(alpha, phi, mass, leg_length, gravity)
+        v0 = [None, 0.0, rng.uniform(0, 3) * p.omega,
+              10.0 ** rng.uniform(-12, 1) * p.omega][rng.integers(4)]
+        m = MODELS[rng.integers(2)]
+        result = model.simulate(p, m, int(rng.choice([1, 5, 60])), theta_dot0=v0)
+        assert result.status in model.STATUSES
+        for name in model.IMPACT_COLUMNS:
+            assert np.isfinite(result.column(name)).all(), (p, m, v0, name)
+        assert result.rest_time is None or result.rest_time >= 0.0
+        ran += 1
+    assert ran > 350
+
+
+# ---------------------------------------------------------------------------
+# Streaming (rimless simulate --json/--jsonl)
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('m', MODELS)
+@pytest.mark.parametrize('alpha,phi,v0,steps', [
+    (math.pi / 6, 0.1, None, 9000),     # walking: three closed-form batches
+    (math.pi / 4, 0.066, 2.5, 300),     # 8 steps, then trapped
+    (1.0, 0.05, 0.1, 5),                # backward impact, then rest
+    (0.5, 0.1, 3.0, 5),                 # lift-off at once: no impact
+])
+def test_impact_stream_equals_simulate(m, alpha, phi, v0, steps):
+    from rimless_ros.core.streaming import ImpactStream
+    p = WheelParams(alpha, phi)
+    ref = model.simulate(p, m, steps, theta_dot0=v0)
+    stream = ImpactStream(p, m, steps, theta_dot0=v0)
+    chunks = list(stream)
+    assert all(0 < len(c['step']) <= model.BATCH_SIZE for c in chunks)
+    for name in model.IMPACT_COLUMNS:
+        got = np.concatenate([c[name] for c in chunks]) if chunks else np.empty(0)
+        np.testing.assert_array_equal(got, ref.column(name))  # bit for bit
+    forward = np.concatenate([c['forward'] for c in chunks]) if chunks else np.empty(0, bool)
+    np.testing.assert_array_equal(forward, ref.forward)
+    assert (stream.status, stream.reason, stream.rest_time, stream.flight, stream.count) == (
+        ref.status, ref.reason, ref.rest_time, ref.flight, len(ref))
+    assert stream.theta_dot0 == ref.theta_dot0
+
+
+def test_impact_stream_with_small_chunks_agrees_to_round_off():
+    from rimless_ros.core.streaming import ImpactStream
+    p = WheelParams(math.pi / 4, 0.066)
+    ref = model.simulate(p, 'nonlinear', 300, theta_dot0=2.5)
+    chunks = list(ImpactStream(p, 'nonlinear', 300, theta_dot0=2.5, chunk_size=3))
+    assert max(len(c['step']) for c in chunks) <= 3
+    np.testing.assert_allclose(np.concatenate([c['theta_dot_minus'] for c in chunks]),
+                               ref.column('theta_dot_minus'), rtol=1e-13)
+    with pytest.raises(ParameterError, match='steps must be an integer'):
+        ImpactStream(p, 'linear', 2.5)

@@ -10,7 +10,8 @@ enough to identify any float64 (17 digits > log10(2^53) + 1): the digits come
 from an exact double-double product x * 10^k (Dekker's two-product with a
 two-double table of powers of ten), so they are within 0.5 + 1e-15 units of
 the 17th digit of x and ``float(text) == x`` holds for every value
-(``test_cli.py`` checks it on random and special values).  Non-finite values
+(``test_cli.py`` checks that, and equality with C's correctly rounded
+``'%.16e'``, on random values, random bit patterns and special values).  Non-finite values
 are ``nan``, ``inf``, ``-inf``; zero is ``0`` (``-0`` for -0.0); magnitudes
 outside [1e-280, 1e280] (never produced by the sweep) use Python's ``repr``.
 
@@ -53,8 +54,12 @@ def _split(a: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return high, a - high
 
 
-def _scaled_digits(ax: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Return round(ax * 10^(16 - e)) as int64, exact to 0.5 + 1e-15 units."""
+def _scaled_digits(ax: np.ndarray, e: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return n = round(ax * 10^(16 - e)) as int64 and whether ax * 10^(16 - e) < 10^16.
+
+    n is within 0.5 + 1e-15 of the exact product (double-double arithmetic).
+    """
     k = 16 - e
     hi, lo = _P_HI[k - _K_MIN], _P_LO[k - _K_MIN]
     p = ax * hi
@@ -63,7 +68,10 @@ def _scaled_digits(ax: np.ndarray, e: np.ndarray) -> np.ndarray:
     err = ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
     q = np.rint(p)
     rest = (p - q) + (err + ax * lo)
-    return q.astype(np.int64) + np.rint(rest).astype(np.int64)
+    step = np.rint(rest)
+    n = q.astype(np.int64) + step.astype(np.int64)
+    below = (n < 10 ** 16) | ((n == 10 ** 16) & (rest - step < 0.0))
+    return n, below
 
 
 def format_floats(x: np.ndarray) -> np.ndarray:
@@ -91,14 +99,17 @@ def format_floats(x: np.ndarray) -> np.ndarray:
 def _format_regular(x: np.ndarray) -> np.ndarray:
     ax = np.abs(x)
     e = np.floor(np.log10(ax)).astype(np.int64)
-    n = _scaled_digits(ax, e)
-    for _ in range(2):  # log10 may be one off at powers of ten; fix the exponent
-        high, low = n >= 10 ** 17, n < 10 ** 16
-        if not (high.any() or low.any()):
+    n, below = _scaled_digits(ax, e)
+    for _ in range(3):  # log10 may be one off next to powers of ten: fix the exponent
+        # Rounded up to 10^17 from below: 1.0000000000000000 x 10^(e+1), exactly.
+        up = n == 10 ** 17
+        n[up] = 10 ** 16
+        e = e + up
+        redo = below | (n > 10 ** 17)
+        if not redo.any():
             break
-        e = e + high - low
-        fix = high | low
-        n[fix] = _scaled_digits(ax[fix], e[fix])
+        e = e + (n > 10 ** 17) - below
+        n[redo], below[redo] = _scaled_digits(ax[redo], e[redo])
     # Columns are built contiguous (WIDTH, n) and transposed once at the end.
     cols = np.zeros((WIDTH, x.size), dtype=np.uint8)
     cols[0] = (x < 0.0) * ord('-')
