@@ -42,8 +42,6 @@ IMPACT_KEYS = ('step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
 """Keys of one impact object (README), in output order."""
 
 _FLOAT_KEYS = IMPACT_KEYS[1:-1]
-_IMPACT_TEMPLATE = '{{"step":{}' + ''.join(f',"{k}":{{!r}}' for k in _FLOAT_KEYS) + \
-    ',"direction":{}}}'
 _DIRECTION = np.array(['"backward"', '"forward"'], dtype=object)
 
 
@@ -76,14 +74,27 @@ def impact_lines(chunk: Dict[str, np.ndarray], separator: str = '\n') -> str:
     strict JSON (``null``).  No final separator.
     """
     floats = [chunk[k] for k in _FLOAT_KEYS]
-    direction = _DIRECTION[chunk['forward'].astype(np.intp)].tolist()
     if not all(np.isfinite(c).all() for c in floats):
-        names = IMPACT_KEYS
         rows = zip(chunk['step'].tolist(), *[c.tolist() for c in floats],
                    ['forward' if f else 'backward' for f in chunk['forward'].tolist()])
-        return separator.join(_dumps_compact(dict(zip(names, row))) for row in rows)
-    columns = [chunk['step'].tolist()] + [c.tolist() for c in floats] + [direction]
-    return separator.join(map(_IMPACT_TEMPLATE.format, *columns))
+        return separator.join(_dumps_compact(dict(zip(IMPACT_KEYS, row))) for row in rows)
+    # Columns constant over the chunk (theta^-/theta^+ and the direction of a
+    # closed-form batch) are written into the template once, not per impact.
+    template = '{{"step":{}'
+    columns = [chunk['step'].tolist()]
+    for key, col in zip(_FLOAT_KEYS, floats):
+        if col[0] == col[-1] and (col == col[0]).all():
+            template += f',"{key}":{float(col[0])!r}'
+        else:
+            template += f',"{key}":{{!r}}'
+            columns.append(col.tolist())
+    forward = chunk['forward']
+    if forward.all() or not forward.any():
+        template += ',"direction":' + _DIRECTION[int(forward[0])] + '}}'
+    else:
+        template += ',"direction":{}}}'
+        columns.append(_DIRECTION[forward.astype(np.intp)].tolist())
+    return separator.join(map(template.format, *columns))
 
 
 def _summary(stream: Any, params_dict: Dict[str, Any]) -> Dict[str, Any]:

@@ -1,0 +1,232 @@
+"""
+Benchmark the output of ``rimless simulate --json/--jsonl`` and ``rimless sweep``.
+
+Rows (issue 9), each against a baseline measured in the same run, min and
+median of ``--runs`` (>= 3) interleaved runs, with the load average printed:
+
+1. ``rimless simulate --steps N --json`` and ``--jsonl`` (N = 10^6 by
+   default) as fresh processes writing to /dev/null: wall time and peak RSS
+   (``os.wait4``), against the C-encoder baseline: a fresh process that runs
+   the same core simulation (``hybrid.simulate``), builds the same impact
+   records as dicts (from the columns, the cheapest way) and writes them
+   with ``json.dumps`` (C encoder, compact separators).  Targets: wall <=
+   1.5x the baseline, RSS <= 200 MB.  Also the output cost per impact in
+   process: formatting the chunks of ``ImpactStream`` minus iterating them
+   (target <= 3 us).
+2. ``sweep`` on a G x G grid (G = 2000): the map computation
+   (``cli.sweep.compute_maps``) against writing the ``.npz`` (no zlib), the
+   ``.npz`` with ``--compress`` and the ``.csv``; targets: npz and csv write
+   <= compute.  And ``rimless sweep`` (.npz and .csv) as fresh processes:
+   peak RSS against the bytes of the maps (target <= 3x).
+
+Usage: ``.venv/bin/python bench/bench_cli_output.py [--runs 3] [--steps N] [--grid G]``.
+A script, not a test: it prints ``MISSED`` next to a missed target and exits 0.
+"""
+
+import argparse
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ALPHA, PHI = 0.5, 0.1
+
+BASELINE_CODE = r'''
+import json, sys
+from rimless_ros.core import hybrid
+from rimless_ros.core.params import WheelParams
+p = WheelParams({alpha!r}, {phi!r})
+r = hybrid.simulate(p, 'nonlinear', {steps})
+c = r.columns
+names = ('time', 'theta_minus', 'theta_dot_minus', 'theta_plus', 'theta_dot_plus', 'period')
+cols = [c[n].tolist() for n in names]
+direction = ['forward' if f else 'backward' for f in r.forward.tolist()]
+impacts = [dict(step=s, time=t, theta_minus=a, theta_dot_minus=b, theta_plus=d,
+                theta_dot_plus=e, period=f, direction=g)
+           for s, t, a, b, d, e, f, g in zip(range(1, len(r) + 1), *cols, direction)]
+out = dict(params=dict(p.as_dict(), model=r.model, theta_dot0=r.theta_dot0, steps={steps}),
+           impacts=impacts, status=r.status, reason=r.reason, rest_time=r.rest_time,
+           flight=r.flight)
+sys.stdout.write(json.dumps(out, separators=(',', ':')) + '\n')
+'''
+
+
+def rimless() -> list:
+    """Return the argv prefix of the installed ``rimless`` command."""
+    exe = os.path.join(os.path.dirname(sys.executable), 'rimless')
+    return [exe] if os.path.exists(exe) else [sys.executable, '-m', 'rimless_ros.cli.main']
+
+
+def run_measured(argv: list) -> tuple:
+    """Run ``argv`` with stdout to /dev/null; return (wall [s], peak RSS [MB])."""
+    with open(os.devnull, 'wb') as null:
+        start = time.perf_counter()
+        proc = subprocess.Popen(argv, stdout=null, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f'{argv[:4]}... exited {proc.returncode}')
+    return wall, usage.ru_maxrss / 1024.0  # kB on Linux
+
+
+def timed(fn) -> float:
+    """Return the wall time [s] of ``fn()``."""
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def stats(values: list) -> tuple:
+    """Return (min, median)."""
+    return min(values), statistics.median(values)
+
+
+def output_cost_per_impact(steps: int) -> tuple:
+    """Return (iterate-only, iterate+format) seconds for ImpactStream over ``steps``."""
+    from rimless_ros.cli.simulate import impact_lines
+    from rimless_ros.core.params import WheelParams
+    from rimless_ros.core.streaming import ImpactStream
+    p = WheelParams(ALPHA, PHI)
+
+    def iterate():
+        for _ in ImpactStream(p, 'nonlinear', steps):
+            pass
+
+    def fmt():
+        for chunk in ImpactStream(p, 'nonlinear', steps):
+            impact_lines(chunk)
+    return timed(iterate), timed(fmt)
+
+
+def bench_simulate(runs: int, steps: int) -> None:
+    """Print the simulate rows."""
+    cli = rimless() + ['simulate', '--alpha', str(ALPHA), '--phi', str(PHI),
+                       '--steps', str(steps)]
+    cmds = {
+        'C-encoder baseline (simulate + dicts + json.dumps)':
+            [sys.executable, '-c', BASELINE_CODE.format(alpha=ALPHA, phi=PHI, steps=steps)],
+        'rimless simulate --json': cli + ['--json'],
+        'rimless simulate --jsonl': cli + ['--jsonl'],
+    }
+    wall = {k: [] for k in cmds}
+    rss = {k: [] for k in cmds}
+    cost = []
+    for _ in range(runs):
+        for label, argv in cmds.items():
+            w, r = run_measured(argv)
+            wall[label].append(w)
+            rss[label].append(r)
+        it, fm = output_cost_per_impact(min(steps, 200_000))
+        cost.append((fm - it) / min(steps, 200_000))
+    base = min(wall[next(iter(cmds))])
+    print(f'### simulate, {steps} steps (alpha = {ALPHA}, phi = {PHI}, nonlinear), '
+          f'stdout to /dev/null\n')
+    print('| command | wall min [s] | wall median [s] | us/impact (min) | wall min / baseline'
+          ' min | peak RSS max [MB] | target |')
+    print('|---|---:|---:|---:|---:|---:|---|')
+    for label in cmds:
+        lo, med = stats(wall[label])
+        ratio = lo / base
+        peak = max(rss[label])
+        if label.startswith('C-encoder'):
+            verdict = 'baseline'
+        else:
+            ok = ratio <= 1.5 and peak <= 200.0
+            verdict = ('ok' if ok else 'MISSED') + ' (<= 1.5x, <= 200 MB)'
+        print(f'| {label} | {lo:.2f} | {med:.2f} | {1e6 * lo / steps:.2f} | {ratio:.2f}x '
+              f'| {peak:.0f} | {verdict} |')
+    lo, med = stats(cost)
+    print(f'\noutput cost in process (format - iterate ImpactStream, '
+          f'{min(steps, 200_000)} steps): min {1e6 * lo:.2f} us/impact, median '
+          f'{1e6 * med:.2f} us/impact; target <= 3 us: {"ok" if lo <= 3e-6 else "MISSED"}\n')
+
+
+def bench_sweep(runs: int, grid: int) -> None:
+    """Print the sweep rows."""
+    from rimless_ros.cli import sweep
+    alpha = np.linspace(0.01, math.pi / 2 - 0.01, grid)
+    phi = np.linspace(0.001, 1.0, grid)
+    omega = math.sqrt(9.81)
+    rows = {'compute (compute_maps)': [], 'write .npz (np.savez, default)': [],
+            'write .npz --compress (savez_compressed)': [], 'write .csv (vectorized)': []}
+    rss = {'.npz': [], '.csv': []}
+    with tempfile.TemporaryDirectory() as tmp:
+        npz, npz_z, csv = (os.path.join(tmp, n) for n in ('m.npz', 'z.npz', 'm.csv'))
+        array_bytes = 0
+        for _ in range(runs):
+            start = time.perf_counter()
+            maps = sweep.compute_maps(alpha, phi, omega)
+            rows['compute (compute_maps)'].append(time.perf_counter() - start)
+            array_bytes = sum(v.nbytes for v in maps.values()) + alpha.nbytes + phi.nbytes
+            rows['write .npz (np.savez, default)'].append(
+                timed(lambda: sweep.write_npz(npz, alpha, phi, maps)))
+            rows['write .npz --compress (savez_compressed)'].append(
+                timed(lambda: sweep.write_npz(npz_z, alpha, phi, maps, compress=True)))
+
+            def write_csv():
+                with open(csv, 'wb') as fh:
+                    sweep.write_csv(fh, alpha, phi, maps)
+            rows['write .csv (vectorized)'].append(timed(write_csv))
+            del maps
+            for ext, path in (('.npz', npz), ('.csv', csv)):
+                _, peak = run_measured(rimless() + [
+                    'sweep', '--out', path, '--alpha-n', str(grid), '--phi-n', str(grid),
+                    '--quiet'])
+                rss[ext].append(peak)
+        sizes = {'.npz': os.path.getsize(npz), '.npz --compress': os.path.getsize(npz_z),
+                 '.csv': os.path.getsize(csv)}
+    compute = min(rows['compute (compute_maps)'])
+    print(f'### sweep, {grid} x {grid} grid ({grid * grid} cells, maps '
+          f'{array_bytes / 2 ** 20:.0f} MiB)\n')
+    print('| step | min [s] | median [s] | min / compute min | target |')
+    print('|---|---:|---:|---:|---|')
+    for label, values in rows.items():
+        lo, med = stats(values)
+        if label.startswith('compute'):
+            verdict = 'baseline'
+        elif 'compress' in label:
+            verdict = 'optional'
+        else:
+            verdict = ('ok' if lo <= compute else 'MISSED') + ' (<= 1x)'
+        print(f'| {label} | {lo:.2f} | {med:.2f} | {lo / compute:.2f}x | {verdict} |')
+    print('\nfile sizes: ' + ', '.join(f'{k} {v / 2 ** 20:.0f} MiB' for k, v in sizes.items()))
+    print('\n| `rimless sweep` process | peak RSS max [MB] | RSS / map bytes | target |')
+    print('|---|---:|---:|---|')
+    for ext, values in rss.items():
+        ratio = max(values) * 2 ** 20 / array_bytes
+        print(f'| `--out maps{ext}` | {max(values):.0f} | {ratio:.2f}x | '
+              f'{"ok" if ratio <= 3 else "MISSED"} (<= 3x) |')
+
+
+def main() -> None:
+    """Run both benchmarks and print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--runs', type=int, default=3, help='runs per row (>= 3)')
+    parser.add_argument('--steps', type=int, default=10 ** 6, help='simulate steps (10^6)')
+    parser.add_argument('--grid', type=int, default=2000, help='sweep grid side (2000)')
+    parser.add_argument('--only', choices=('simulate', 'sweep'), default=None)
+    args = parser.parse_args()
+    runs = max(3, args.runs)
+    load = os.getloadavg()
+    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
+                            text=True).stdout.strip()
+    print(f'bench_cli_output  {time.strftime("%Y-%m-%dT%H:%M:%S")}  commit {commit}  '
+          f'python {sys.version.split()[0]}  numpy {np.__version__}  {os.cpu_count()} cpu  '
+          f'load average (1, 5, 15 min) at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f};'
+          f' {runs} runs each, interleaved\n')
+    if args.only in (None, 'simulate'):
+        bench_simulate(runs, args.steps)
+    if args.only in (None, 'sweep'):
+        bench_sweep(runs, args.grid)
+    load = os.getloadavg()
+    print(f'\nload average at end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
+
+
+if __name__ == '__main__':
+    main()
