@@ -11,13 +11,15 @@ from an exact double-double product x * 10^k (Dekker's two-product with a
 two-double table of powers of ten), so they are within 0.5 + 1e-15 units of
 the 17th digit of x and ``float(text) == x`` holds for every value
 (``test_cli.py`` checks that, and equality with C's correctly rounded
-``'%.16e'``, on random values, random bit patterns and special values).  Non-finite values
-are ``nan``, ``inf``, ``-inf``; zero is ``0`` (``-0`` for -0.0); magnitudes
-outside [1e-280, 1e280] (never produced by the sweep) use Python's ``repr``.
+``'%.16e'``, on random values, random bit patterns and special values).
+Non-finite values are ``nan``, ``inf``, ``-inf``; zero is ``0`` (``-0`` for
+-0.0); magnitudes outside [1e-280, 1e280] (never produced by the sweep) use
+Python's ``repr``.
 
 The text is returned as a (n, :data:`WIDTH`) uint8 matrix padded with NUL
-bytes anywhere, so that callers can lay several matrices side by side and
-remove all NULs at once (:func:`compact`).
+bytes anywhere (:func:`pack` shrinks one to the longest text), so that
+callers can lay several matrices side by side and remove all NULs at once
+(:func:`compact`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,9 @@ from typing import Tuple
 import numpy as np
 
 WIDTH = 24
-"""Bytes per formatted value: sign, 17 digits, point, 'e', exponent sign, 3 digits."""
+"""
+Bytes per formatted value: sign, d0, point; d1-d8; d9-d16 (built as 8-byte
+words); 'e', exponent sign, 2-3 digits."""
 
 _K_MIN, _K_MAX = -300, 300
 _SPLIT = 134217729.0  # 2^27 + 1: Dekker's split of a double into two 26-bit halves
@@ -46,6 +50,25 @@ def _powers_of_ten() -> Tuple[np.ndarray, np.ndarray]:
 
 
 _P_HI, _P_LO = _powers_of_ten()
+
+
+def _word(text: str) -> int:
+    """Return up to 8 ASCII characters as a little-endian uint64 value (first char lowest)."""
+    return int.from_bytes(text.encode().ljust(8, b'\0'), 'little')
+
+
+_LEAD = np.array([_word('\0' * 5 + (sign or '\0') + str(d))
+                  for sign in ('', '-') for d in range(10)], dtype=np.uint64)
+"""First word of a value: sign and d0 in bytes 5, 6 (index d0 + 10 for negative values)."""
+_POINT = np.uint64(_word('\0' * 7 + '.'))
+_SKIP = 5
+"""Leading bytes of the first word that are always NUL (not part of the output)."""
+_EXPONENT = np.array([_word(f'e{k:+03d}' if k else '') for k in range(_K_MIN, _K_MAX + 1)],
+                     dtype=np.uint64)
+"""Last word: 'e+XX' / 'e-XXX' for exponent k (index k - _K_MIN), nothing for k = 0."""
+_ASCII_ZEROS = np.uint64(0x3030303030303030)
+_BYTE_MASKS = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype=np.uint64)
+"""_BYTE_MASKS[k] keeps the k lowest bytes of a uint64 (the first k digits)."""
 
 
 def _split(a: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -77,9 +100,11 @@ def _scaled_digits(ax: np.ndarray, e: np.ndarray) -> Tuple[np.ndarray, np.ndarra
 def format_floats(x: np.ndarray) -> np.ndarray:
     """Return the text of every value of 1-D ``x`` as a NUL-padded (n, WIDTH) uint8 matrix."""
     x = np.asarray(x, dtype=float).ravel()
-    out = np.zeros((x.size, WIDTH), dtype=np.uint8)
     ax = np.abs(x)
     regular = np.isfinite(x) & (ax >= 1e-280) & (ax <= 1e280)
+    if regular.all():
+        return _format_regular(x)
+    out = np.zeros((x.size, WIDTH), dtype=np.uint8)
     idx = np.flatnonzero(regular)
     if idx.size:
         out[idx] = _format_regular(x[idx])
@@ -110,37 +135,51 @@ def _format_regular(x: np.ndarray) -> np.ndarray:
             break
         e = e + (n > 10 ** 17) - below
         n[redo], below[redo] = _scaled_digits(ax[redo], e[redo])
-    # Columns are built contiguous (WIDTH, n) and transposed once at the end.
-    cols = np.zeros((WIDTH, x.size), dtype=np.uint8)
-    cols[0] = (x < 0.0) * ord('-')
-    # The 17 digits, last first, in float64 (exact: both halves are < 2^53 and
-    # floor(v / 10) of an integer v < 1e9 is exact), which numpy vectorizes.
-    high = n // 1_000_000_000
-    halves = [high.astype(float), (n - high * 1_000_000_000).astype(float)]
-    kept = np.zeros(x.size, dtype=bool)  # a nonzero digit at or after this one
-    for j in range(16, -1, -1):
-        half = 1 if j >= 8 else 0
-        quotient = np.floor(halves[half] / 10.0)
-        digit = halves[half] - 10.0 * quotient
-        halves[half] = quotient
-        if j == 0:
-            cols[1] = digit + ord('0')
-        else:
-            # Trailing zeros of the fraction are dropped.
-            kept |= digit != 0.0
-            cols[j + 2] = (digit + ord('0')) * kept
-    cols[2] = kept * ord('.')  # no point without a fraction
-    has_exp = e != 0
-    ae = np.abs(e)
-    cols[19] = has_exp * ord('e')
-    cols[20] = has_exp * np.where(e < 0, ord('-'), ord('+'))
-    cols[21] = (has_exp & (ae >= 100)) * (ae // 100 + ord('0'))
-    cols[22] = has_exp * ((ae // 10) % 10 + ord('0'))
-    cols[23] = has_exp * (ae % 10 + ord('0'))
-    return np.ascontiguousarray(cols.T)
+    # n = d0 d1...d8 d9...d16: d0 alone, then two 8-digit groups, each turned
+    # into its 8 ASCII bytes at once (SWAR: lane-wise division by 10^4, 100,
+    # 10 with multiply-shift, exact for these ranges).
+    d0 = n // 10 ** 16
+    rest = n - d0 * 10 ** 16
+    m1 = (rest // 10 ** 8).astype(np.uint64)
+    m2 = (rest - (rest // 10 ** 8) * 10 ** 8).astype(np.uint64)
+    x1, x2 = _eight_digits(m1), _eight_digits(m2)
+    kept2 = 8 - _trailing_zero_bytes(x2)
+    kept1 = np.where(kept2 > 0, 8, 8 - _trailing_zero_bytes(x1))
+    out = np.zeros((x.size, 4), dtype=np.uint64)
+    out[:, 0] = _LEAD.take(d0 + 10 * (x < 0.0)) | (kept1 > 0) * _POINT
+    out[:, 1] = (x1 + _ASCII_ZEROS) & _BYTE_MASKS.take(kept1)
+    out[:, 2] = (x2 + _ASCII_ZEROS) & _BYTE_MASKS.take(kept2)
+    out[:, 3] = _EXPONENT.take(e - _K_MIN)
+    return out.view(np.uint8)[:, _SKIP:_SKIP + WIDTH]
+
+
+def _eight_digits(v: np.ndarray) -> np.ndarray:
+    """Return the 8 decimal digit values of v < 10^8 (uint64) as bytes, first digit lowest."""
+    x = v // np.uint64(10000) | (v % np.uint64(10000)) << np.uint64(32)
+    q = ((x * np.uint64(10486)) >> np.uint64(20)) & np.uint64(0x0000007F0000007F)  # // 100
+    x = q | (x - q * np.uint64(100)) << np.uint64(16)
+    q = ((x * np.uint64(103)) >> np.uint64(10)) & np.uint64(0x000F000F000F000F)  # // 10
+    return q | (x - q * np.uint64(10)) << np.uint64(8)
+
+
+def _trailing_zero_bytes(x: np.ndarray) -> np.ndarray:
+    """Return how many of the last digits (highest bytes) of :func:`_eight_digits` are 0."""
+    count = (x == 0).astype(np.int64)
+    for k in range(1, 8):  # below 2^(8k): bytes k ... 7 are zero
+        count += x < np.uint64(1 << (8 * k))
+    return count
+
+
+def pack(matrix: np.ndarray) -> np.ndarray:
+    """Return the texts of a NUL-padded matrix left-aligned in a matrix as wide as the longest."""
+    texts = [bytes(row).replace(b'\0', b'') for row in matrix]
+    width = max((len(t) for t in texts), default=0)
+    out = np.zeros((len(texts), width), dtype=np.uint8)
+    for k, text in enumerate(texts):
+        out[k, :len(text)] = np.frombuffer(text, dtype=np.uint8)
+    return out
 
 
 def compact(matrix: np.ndarray) -> bytes:
     """Return the bytes of a NUL-padded uint8 matrix, row after row, without the NULs."""
-    flat = matrix.ravel()
-    return flat[flat != 0].tobytes()
+    return np.ascontiguousarray(matrix).tobytes().translate(None, b'\0')

@@ -186,28 +186,36 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
     """
     from rimless_ros.cli import float_text
     fh.write((','.join(('alpha', 'phi') + SWEEP_FIELDS) + '\n').encode())
-    per_alpha = [float_text.format_floats(alpha)] + [
-        float_text.format_floats(maps[k]) for k in ALPHA_FIELDS]
-    phi_text = float_text.format_floats(phi)
     w = float_text.WIDTH
-    nph = len(phi)
-    # Row layout: alpha, phi, 3 alpha maps, 3 float maps (WIDTH each), 2 flags.
-    width = 8 * (w + 1) + 2 * 2
-    cells = len(alpha) * nph
-    for start in range(0, cells, CSV_CHUNK_CELLS):
-        idx = np.arange(start, min(cells, start + CSV_CHUNK_CELLS))
-        ia, ip = np.divmod(idx, nph)
-        row = np.zeros((idx.size, width), dtype=np.uint8)
-        fields = [per_alpha[0][ia], phi_text[ip]] + [t[ia] for t in per_alpha[1:]] + [
-            float_text.format_floats(maps[k].reshape(-1)[start:start + idx.size])
-            for k in ('F', 't_star', 't_nonlinear')]
-        for k, text in enumerate(fields):
-            row[:, k * (w + 1):k * (w + 1) + w] = text
-            row[:, k * (w + 1) + w] = ord(',')
-        flags = 8 * (w + 1)
-        row[:, flags] = maps['walks_linear'].reshape(-1)[start:start + idx.size] + ord('0')
-        row[:, flags + 1] = ord(',')
-        row[:, flags + 2] = maps['walks_nonlinear'].reshape(-1)[start:start + idx.size] + \
-            ord('0')
-        row[:, flags + 3] = ord('\n')
-        fh.write(float_text.compact(row))
+    na, nph = len(alpha), len(phi)
+    # Per grid line: alpha, phi and the 1-D maps, formatted once and packed to
+    # their longest text (fewer bytes to lay out and to strip of NULs).
+    packed = [float_text.pack(float_text.format_floats(v))
+              for v in [alpha, phi] + [maps[k] for k in ALPHA_FIELDS]]
+    widths = [t.shape[1] for t in packed] + [w, w, w, 1, 1]
+    starts = np.concatenate(([0], np.cumsum(np.array(widths) + 1)))
+    width = int(starts[-1])
+    template = np.zeros(width, dtype=np.uint8)
+    template[starts[1:] - 1] = ord(',')
+    template[-1] = ord('\n')
+    slot = dict(zip(('alpha', 'phi') + SWEEP_FIELDS, zip(starts[:-1].tolist(), widths)))
+    rows = max(1, CSV_CHUNK_CELLS // nph)  # whole grid lines per block ...
+    cols = min(nph, CSV_CHUNK_CELLS)        # ... or part of one, for very long lines
+    for i0 in range(0, na, rows):
+        i1 = min(na, i0 + rows)
+        for j0 in range(0, nph, cols):
+            j1 = min(nph, j0 + cols)
+            block = np.empty((i1 - i0, j1 - j0, width), dtype=np.uint8)
+            block[...] = template
+            for key, text in zip(('alpha',) + ALPHA_FIELDS, packed[:1] + packed[2:]):
+                at, size = slot[key]
+                block[:, :, at:at + size] = text[i0:i1, None, :]
+            at, size = slot['phi']
+            block[:, :, at:at + size] = packed[1][None, j0:j1, :]
+            for key in ('F', 't_star', 't_nonlinear'):
+                at, size = slot[key]
+                text = float_text.format_floats(maps[key][i0:i1, j0:j1])
+                block[:, :, at:at + size] = text.reshape(i1 - i0, j1 - j0, w)
+            for key in ('walks_linear', 'walks_nonlinear'):
+                block[:, :, slot[key][0]] = maps[key][i0:i1, j0:j1] + ord('0')
+            fh.write(float_text.compact(block))
