@@ -36,7 +36,7 @@ import numpy as np
 
 ALPHA, PHI = 0.5, 0.1
 
-BASELINE_CODE = r'''
+BASELINE_CODE = r"""
 import json, sys
 from rimless_ros.core import hybrid
 from rimless_ros.core.params import WheelParams
@@ -53,7 +53,7 @@ out = dict(params=dict(p.as_dict(), model=r.model, theta_dot0=r.theta_dot0, step
            impacts=impacts, status=r.status, reason=r.reason, rest_time=r.rest_time,
            flight=r.flight)
 sys.stdout.write(json.dumps(out, separators=(',', ':')) + '\n')
-'''
+"""
 
 
 def rimless() -> list:
@@ -155,9 +155,10 @@ def bench_sweep(runs: int, grid: int) -> None:
     omega = math.sqrt(9.81)
     rows = {'compute (compute_maps)': [], 'write .npz (np.savez, default)': [],
             'write .npz --compress (savez_compressed)': [], 'write .csv (vectorized)': []}
-    rss = {'.npz': [], '.csv': []}
+    rss = {'.npz': [], '.csv': [], 'start-up (2 x 2 grid)': []}
     with tempfile.TemporaryDirectory() as tmp:
-        npz, npz_z, csv = (os.path.join(tmp, n) for n in ('m.npz', 'z.npz', 'm.csv'))
+        npz, npz_z, csv, tiny = (os.path.join(tmp, n)
+                                 for n in ('m.npz', 'z.npz', 'm.csv', 't.npz'))
         array_bytes = 0
         for _ in range(runs):
             start = time.perf_counter()
@@ -165,20 +166,23 @@ def bench_sweep(runs: int, grid: int) -> None:
             rows['compute (compute_maps)'].append(time.perf_counter() - start)
             array_bytes = sum(v.nbytes for v in maps.values()) + alpha.nbytes + phi.nbytes
             rows['write .npz (np.savez, default)'].append(
-                timed(lambda: sweep.write_npz(npz, alpha, phi, maps)))
+                timed(lambda m=maps: sweep.write_npz(npz, alpha, phi, m)))
             rows['write .npz --compress (savez_compressed)'].append(
-                timed(lambda: sweep.write_npz(npz_z, alpha, phi, maps, compress=True)))
+                timed(lambda m=maps: sweep.write_npz(npz_z, alpha, phi, m, compress=True)))
 
-            def write_csv():
+            def write_csv(m=maps):
                 with open(csv, 'wb') as fh:
-                    sweep.write_csv(fh, alpha, phi, maps)
+                    sweep.write_csv(fh, alpha, phi, m)
             rows['write .csv (vectorized)'].append(timed(write_csv))
-            del maps
+            maps = None
             for ext, path in (('.npz', npz), ('.csv', csv)):
                 _, peak = run_measured(rimless() + [
                     'sweep', '--out', path, '--alpha-n', str(grid), '--phi-n', str(grid),
                     '--quiet'])
                 rss[ext].append(peak)
+            _, peak = run_measured(rimless() + ['sweep', '--out', tiny, '--alpha-n', '2',
+                                                '--phi-n', '2', '--quiet'])
+            rss['start-up (2 x 2 grid)'].append(peak)
         sizes = {'.npz': os.path.getsize(npz), '.npz --compress': os.path.getsize(npz_z),
                  '.csv': os.path.getsize(csv)}
     compute = min(rows['compute (compute_maps)'])
@@ -196,12 +200,17 @@ def bench_sweep(runs: int, grid: int) -> None:
             verdict = ('ok' if lo <= compute else 'MISSED') + ' (<= 1x)'
         print(f'| {label} | {lo:.2f} | {med:.2f} | {lo / compute:.2f}x | {verdict} |')
     print('\nfile sizes: ' + ', '.join(f'{k} {v / 2 ** 20:.0f} MiB' for k, v in sizes.items()))
-    print('\n| `rimless sweep` process | peak RSS max [MB] | RSS / map bytes | target |')
-    print('|---|---:|---:|---|')
+    start_up = max(rss.pop('start-up (2 x 2 grid)'))
+    print(f'\n`rimless sweep` as a process (peak RSS; start-up, a 2 x 2 grid: {start_up:.0f} MB):'
+          '\n')
+    print('| process | peak RSS max [MB] | RSS / map bytes | (RSS - start-up) / map bytes '
+          '| target |')
+    print('|---|---:|---:|---:|---|')
     for ext, values in rss.items():
         ratio = max(values) * 2 ** 20 / array_bytes
-        print(f'| `--out maps{ext}` | {max(values):.0f} | {ratio:.2f}x | '
-              f'{"ok" if ratio <= 3 else "MISSED"} (<= 3x) |')
+        above = (max(values) - start_up) * 2 ** 20 / array_bytes
+        print(f'| `--out maps{ext}` | {max(values):.0f} | {ratio:.2f}x | {above:.2f}x | '
+              f'{"ok" if ratio <= 3 else "MISSED"} (RSS <= 3x) |')
 
 
 def main() -> None:
