@@ -6,7 +6,7 @@ median of ``--runs`` (>= 3) interleaved runs, with the load average printed:
 
 1. ``rimless simulate --steps N --json`` and ``--jsonl`` (N = 10^6 by
    default) as fresh processes writing to /dev/null: wall time and peak RSS
-   (``os.wait4``), against the C-encoder baseline: a fresh process that runs
+   (GNU time), against the C-encoder baseline: a fresh process that runs
    the same core simulation (``hybrid.simulate``), builds the same impact
    records as dicts (from the columns, the cheapest way) and writes them
    with ``json.dumps`` (C encoder, compact separators).  Targets: wall <=
@@ -63,16 +63,35 @@ def rimless() -> list:
 
 
 def run_measured(argv: list) -> tuple:
-    """Run ``argv`` with stdout to /dev/null; return (wall [s], peak RSS [MB])."""
-    with open(os.devnull, 'wb') as null:
+    """
+    Run ``argv`` with stdout to /dev/null; return (wall [s], peak RSS [MB]).
+
+    The peak RSS comes from GNU ``/usr/bin/time -f %M`` (or, without it, a
+    minimal ``python -S`` that posix_spawns the command and reads ``wait4``):
+    a child forked straight from this (large) benchmark process would report
+    this process's RSS as its own peak (ru_maxrss survives fork + exec).
+    """
+    with tempfile.NamedTemporaryFile('r', suffix='.rss') as rss, \
+            open(os.devnull, 'wb') as null:
+        if os.path.exists('/usr/bin/time'):
+            wrapped = ['/usr/bin/time', '-f', '%M', '-o', rss.name] + argv
+        else:
+            wrapped = [sys.executable, '-S', '-c', SPAWN_CODE, rss.name] + argv
         start = time.perf_counter()
-        proc = subprocess.Popen(argv, stdout=null, stderr=subprocess.DEVNULL)
-        _, status, usage = os.wait4(proc.pid, 0)
+        code = subprocess.run(wrapped, stdout=null, stderr=subprocess.DEVNULL).returncode
         wall = time.perf_counter() - start
-        proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise SystemExit(f'{argv[:4]}... exited {proc.returncode}')
-    return wall, usage.ru_maxrss / 1024.0  # kB on Linux
+        if code != 0:
+            raise SystemExit(f'{argv[:4]}... exited {code}')
+        peak_kb = float(rss.read().split()[-1])
+    return wall, peak_kb / 1024.0
+
+
+SPAWN_CODE = (
+    'import os, sys\n'
+    'pid = os.posix_spawnp(sys.argv[2], sys.argv[2:], os.environ)\n'
+    '_, status, usage = os.wait4(pid, 0)\n'
+    'open(sys.argv[1], "w").write(str(usage.ru_maxrss))\n'
+    'sys.exit(os.waitstatus_to_exitcode(status))\n')
 
 
 def timed(fn) -> float:
