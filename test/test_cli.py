@@ -350,3 +350,21 @@ def test_float_text_reads_back_to_the_same_floats():
     assert text[-14:-9] == ['0', '-0', 'nan', 'inf', '-inf']
     assert text[-6:] == ['1.0000000000000001e-01', '3.3333333333333331e-01', '2.5', '1e+16',
                          '1e+17', '9.9999999999999984e+16']
+
+
+def test_impact_lines_mixed_directions_and_non_finite_values_stay_strict_json():
+    from rimless_ros.cli.simulate import impact_lines
+    chunk = {'step': np.array([1, 2, 3]), 'time': np.array([0.1, 0.2, 0.3]),
+             'theta_minus': np.array([0.3, -0.1, 0.3]),
+             'theta_dot_minus': np.array([1.0, -1.0, 2.0]),
+             'theta_plus': np.full(3, 0.1), 'theta_dot_plus': np.array([0.5, 0.6, 0.7]),
+             'period': np.full(3, 0.1), 'forward': np.array([True, False, True])}
+    rows = [json.loads(line) for line in impact_lines(chunk).splitlines()]
+    assert [r['direction'] for r in rows] == ['forward', 'backward', 'forward']
+    assert [r['theta_minus'] for r in rows] == [0.3, -0.1, 0.3]
+    assert [r['theta_plus'] for r in rows] == [0.1] * 3 and rows[1]['step'] == 2
+    chunk['time'][1] = math.inf
+    rows = [json.loads(impact_lines(chunk, ',').split('},{')[0] + '}')]
+    text = impact_lines(chunk)
+    assert 'Infinity' not in text and json.loads(text.splitlines()[1])['time'] is None
+    assert rows[0]['time'] == 0.1

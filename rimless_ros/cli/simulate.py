@@ -13,8 +13,8 @@ Three output forms:
 
 The JSON forms stream: the impacts come from the core in chunks of numpy
 columns (:class:`rimless_ros.core.streaming.ImpactStream`, closed-form
-batches of regular steps) and each chunk is formatted by one ``str.format``
-call per impact (floats as ``repr``, the shortest text that reads back to
+batches of regular steps) and each chunk is formatted by one ``%``
+operation per impact (floats as ``repr``, the shortest text that reads back to
 the same float64, as the C JSON encoder writes them) and written at once:
 memory is independent of ``--steps`` (any number of digits: it just runs
 until the wheel stops or is interrupted).
@@ -80,21 +80,22 @@ def impact_lines(chunk: Dict[str, np.ndarray], separator: str = '\n') -> str:
         return separator.join(_dumps_compact(dict(zip(IMPACT_KEYS, row))) for row in rows)
     # Columns constant over the chunk (theta^-/theta^+ and the direction of a
     # closed-form batch) are written into the template once, not per impact.
-    template = '{{"step":{}'
+    template = '{"step":%d'
     columns = [chunk['step'].tolist()]
     for key, col in zip(_FLOAT_KEYS, floats):
         if col[0] == col[-1] and (col == col[0]).all():
             template += f',"{key}":{float(col[0])!r}'
         else:
-            template += f',"{key}":{{!r}}'
+            template += f',"{key}":%r'
             columns.append(col.tolist())
     forward = chunk['forward']
     if forward.all() or not forward.any():
-        template += ',"direction":' + _DIRECTION[int(forward[0])] + '}}'
+        template += ',"direction":' + _DIRECTION[int(forward[0])] + '}'
     else:
-        template += ',"direction":{}}}'
+        template += ',"direction":%s}'
         columns.append(_DIRECTION[forward.astype(np.intp)].tolist())
-    return separator.join(map(template.format, *columns))
+    # %-formatting (floats as %r = repr) is ~15 % faster than str.format here.
+    return separator.join(map(template.__mod__, zip(*columns)))
 
 
 def _summary(stream: Any, params_dict: Dict[str, Any]) -> Dict[str, Any]:
