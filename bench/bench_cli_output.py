@@ -7,7 +7,7 @@ median of ``--runs`` (>= 3) interleaved runs, with the load average printed:
 1. ``rimless simulate --steps N --json`` and ``--jsonl`` (N = 10^6 by
    default) as fresh processes writing to /dev/null: wall time and peak RSS
    (GNU time), against the C-encoder baseline: a fresh process that runs
-   the same core simulation (``hybrid.simulate``), builds the same impact
+   the same core simulation (``simulation.simulate``), builds the same impact
    records as dicts (from the columns, the cheapest way) and writes them
    with ``json.dumps`` (C encoder, compact separators).  Targets: wall <=
    1.5x the baseline, RSS <= 200 MB.  Also the output cost per impact in
@@ -38,10 +38,10 @@ ALPHA, PHI = 0.5, 0.1
 
 BASELINE_CODE = r"""
 import json, sys
-from rimless_ros.core import hybrid
+from rimless_ros.core import simulation
 from rimless_ros.core.params import WheelParams
 p = WheelParams({alpha!r}, {phi!r})
-r = hybrid.simulate(p, 'nonlinear', {steps})
+r = simulation.simulate(p, 'nonlinear', {steps})
 c = r.columns
 names = ('time', 'theta_minus', 'theta_dot_minus', 'theta_plus', 'theta_dot_plus', 'period')
 cols = [c[n].tolist() for n in names]

@@ -12,7 +12,7 @@ Four parts, all at the same (alpha, phi) = (pi/6, 0.1) rad, g = 9.81 m/s^2,
 l = 1 m, theta_dot0 = :func:`rimless_ros.core.hybrid.default_theta_dot0`:
 
 1. speed, impacts (steps) per second of what a user calls:
-   ``model.simulate(...)`` and a ``HybridSimulator.step()``
+   ``simulation.simulate(...)`` and a ``HybridSimulator.step()``
    loop, against the reference integrator a user would write:
    ``scipy.integrate.solve_ivp(method='DOP853', rtol=atol=1e-10)`` with a
    terminal event at theta^- = alpha/2 + phi (direction +1), restarted at
@@ -96,6 +96,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 from rimless_ros.core import flows
 from rimless_ros.core import hybrid as model
+from rimless_ros.core import simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 import scipy
@@ -307,7 +308,7 @@ def bench_speed(params: WheelParams, steps_ours: int, steps_ivp: int,
         def run_simulate() -> None:
             # len(result) counts the impact columns without building
             # Impact records (those are created lazily on access).
-            result = model.simulate(params, name, steps_ours, theta_dot0=v0)
+            result = simulation.simulate(params, name, steps_ours, theta_dot0=v0)
             if len(result) != steps_ours:
                 raise RuntimeError(f'simulate stopped early: {result.reason}')
 
@@ -345,7 +346,7 @@ def bench_accuracy(params: WheelParams, impacts: int) -> Dict[str, object]:
     out: Dict[str, object] = {'impacts': impacts, 'target': TARGET_REL_ERR}
     for name in MODELS:
         v0 = model.default_theta_dot0(params, name)
-        result = model.simulate(params, name, impacts, theta_dot0=v0)
+        result = simulation.simulate(params, name, impacts, theta_dot0=v0)
         ours_t = list(result.column('time'))
         ours_v = list(result.column('theta_dot_minus'))
         ivp_t, ivp_v = ivp_walk(params, name, v0, impacts)

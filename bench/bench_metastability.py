@@ -18,7 +18,7 @@ after a warm-up; the machine load (os.getloadavg) is printed with them.
    loop), on 200 states, scaled to the grid.  Target: 10^4 states <= 1 s.
 2. Monte Carlo at the test point: the vectorized closed-form trials
    (``metastability.monte_carlo``) against a ``HybridSimulator.step()`` loop
-   with a ``NormalTerrain`` and against ``hybrid.simulate(..., terrain=...)``
+   with a ``NormalTerrain`` and against ``simulation.simulate(..., terrain=...)``
    (closed-form terrain batches of one trial), in stances per second.
    Target: >= 1e6 stances/s.
 
@@ -46,7 +46,7 @@ import time
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
-from rimless_ros.core import hybrid, metastability as ms, terrain as ter
+from rimless_ros.core import hybrid, metastability as ms, simulation, terrain as ter
 from rimless_ros.core.params import WheelParams
 import scipy
 
@@ -126,8 +126,8 @@ def bench_monte_carlo(trials: int, loop_trials: int, repeats: int) -> Dict[str, 
     def simulate_trials() -> int:
         count = 0
         for seed in range(loop_trials):
-            res = hybrid.simulate(params, model, 10 ** 6, v0,
-                                  terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed))
+            res = simulation.simulate(params, model, 10 ** 6, v0,
+                                      terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed))
             forward = res.forward
             count += (int(np.argmin(forward)) if not forward.all() else forward.size) + 1
         return count

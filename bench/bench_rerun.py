@@ -37,7 +37,7 @@ import time
 import numpy as np
 import rerun as rr
 
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import simulation
 from rimless_ros.core.params import WheelParams
 from rimless_ros.visualization.rerun_logger import DEFAULT_BATCH_SIZE, RerunLogger
 from rimless_ros.visualization.wheel_geometry import spoke_count, to_view, wheel_geometry
@@ -49,7 +49,7 @@ def walk(samples: int):
     rate = 1000.0
     steps = 1
     while True:
-        result = model.simulate(params, 'linear', steps)
+        result = simulation.simulate(params, 'linear', steps)
         s = result.sample(rate)
         if len(s['time']) >= samples or result.status != 'walking':
             break

@@ -1,7 +1,7 @@
 """
 Tests of rimless_ros.core.step_analysis and .pipeline against the paper's closed forms.
 
-Impacts come from the exact simulator (model.simulate / HybridSimulator).
+Impacts come from the exact simulator (simulation.simulate / HybridSimulator).
 Tolerances:
 
 * NOISE = 1e-5: a ratio of two errors above the noise floor (relative
@@ -20,7 +20,7 @@ import math
 import numpy as np
 import pytest
 
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, simulation
 from rimless_ros.core import step_analysis as analysis
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
@@ -67,7 +67,7 @@ def assert_no_nan(results):
 def test_estimates_converge_to_closed_forms(mdl, alpha):
     phi = walking_phi(alpha, mdl)
     p = WheelParams(alpha, phi)
-    sim = model.simulate(p, mdl, STEPS)
+    sim = simulation.simulate(p, mdl, STEPS)
     assert sim.status == model.WALKING
     sa, res = analyse(records(sim.impacts, mdl))
     assert_no_nan(res)
@@ -123,7 +123,7 @@ def test_estimates_converge_to_closed_forms(mdl, alpha):
 @pytest.mark.parametrize('mdl', MODELS)
 def test_at_fixed_point_no_estimates(mdl):
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
-    sim = model.simulate(p, mdl, 20, theta_dot0=theory.theta_dot_plus_eq(p, mdl))
+    sim = simulation.simulate(p, mdl, 20, theta_dot0=theory.theta_dot_plus_eq(p, mdl))
     _, res = analyse(records(sim.impacts, mdl))
     assert_no_nan(res)
     for r in res:
@@ -139,7 +139,7 @@ def test_noise_floor_parameter_validated():
     # A large floor suppresses every estimate of a nearly steady run.
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, 'linear'))
     v0 = theory.theta_dot_plus_eq(p, 'linear') * (1 + 1e-4)
-    _, res = analyse(records(model.simulate(p, 'linear', 20, theta_dot0=v0).impacts,
+    _, res = analyse(records(simulation.simulate(p, 'linear', 20, theta_dot0=v0).impacts,
                              'linear'), rel_floor=1e-3)
     assert all(getattr(r, k) is None for r in res for k in analysis.ESTIMATE_KEYS[:3])
 
@@ -182,7 +182,7 @@ def test_parameter_change_starts_segment(mdl):
 def test_gap_counted_and_not_bridged():
     mdl = 'nonlinear'
     p = WheelParams(math.pi / 8, walking_phi(math.pi / 8, mdl))
-    recs = records(model.simulate(p, mdl, 40).impacts, mdl)
+    recs = records(simulation.simulate(p, mdl, 40).impacts, mdl)
     kept = recs[:9] + recs[12:]  # steps 10, 11, 12 lost
     sa, res = analyse(kept)
     after = res[9]
@@ -200,7 +200,7 @@ def test_gap_counted_and_not_bridged():
 def test_run_id_change_and_step_backwards_start_segments():
     mdl = 'linear'
     p = WheelParams(math.pi / 5, walking_phi(math.pi / 5, mdl))
-    imps = model.simulate(p, mdl, 10).impacts
+    imps = simulation.simulate(p, mdl, 10).impacts
     recs = records(imps, mdl, run_id=1) + records(imps, mdl, run_id=2)
     recs += records(imps[4:], mdl, run_id=2)  # same run, step 5 after step 10
     sa, res = analyse(recs)
@@ -217,7 +217,7 @@ def test_run_id_change_and_step_backwards_start_segments():
 def test_late_start_and_backward_impact():
     mdl = 'nonlinear'
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
-    imps = model.simulate(p, mdl, 70).impacts
+    imps = simulation.simulate(p, mdl, 70).impacts
     sa, res = analyse(records(imps[56:], mdl))
     assert res[0].step == 57 and res[0].gap == 0 and res[0].segment == 0
     assert sa.segment_summaries()[0]['first_step'] == 57
@@ -238,7 +238,7 @@ def test_invalid_record_rejected_without_state_change(field):
     # record then continues the segment.
     mdl = 'linear'
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl))
-    recs = records(model.simulate(p, mdl, 6).impacts, mdl)
+    recs = records(simulation.simulate(p, mdl, 6).impacts, mdl)
     bad = replace(recs[3], impact=replace(recs[3].impact, **{field: 0.0}))
     events = []
     pipe = AnalysisPipeline(log=lambda level, text: events.append((level, text)))
@@ -259,7 +259,7 @@ def test_grouped_energies_equal_per_sample():
     # after the last) gives exactly the per-sample values.
     mdl = 'nonlinear'
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl), mass=2.0, leg_length=0.7)
-    sim = model.simulate(p, mdl, 6)
+    sim = simulation.simulate(p, mdl, 6)
     recs = records(sim.impacts[1:4], mdl, mass=2.0, leg_length=0.7)
     recs = [replace(r, mass_next=3.0) if r.impact.step == 4 else r for r in recs]
     pipe = AnalysisPipeline()
@@ -284,7 +284,7 @@ def test_grouped_energies_equal_per_sample():
 def test_energy_constant_within_stance(mdl, key):
     p = WheelParams(math.pi / 6, walking_phi(math.pi / 6, mdl), mass=2.0, leg_length=0.7,
                     gravity=9.81)
-    sim = model.simulate(p, mdl, 5)
+    sim = simulation.simulate(p, mdl, 5)
     for st in sim.stances[:5]:
         t = np.linspace(st.t0, st.t_end, 201)
         theta, theta_dot = st.sample(t)
@@ -389,7 +389,7 @@ def test_pipeline_without_params_and_failing_sink():
                     'gravity': '9.81', 'run_id': '3', 'time': '0.0'})
     assert pipe.on_joint_state(0.1, 0.0, 0.0, 1.0)['kinetic'] == pytest.approx(1.0)
     p = WheelParams(0.5, walking_phi(0.5, 'linear'))
-    res = pipe.on_impact(records(model.simulate(p, 'linear', 1).impacts, 'linear')[0])
+    res = pipe.on_impact(records(simulation.simulate(p, 'linear', 1).impacts, 'linear')[0])
     assert res is not None and pipe.sink is None
     assert logs and logs[0][0] == 'WARN' and 'boom' in logs[0][1]
     pipe.reset()

@@ -2,7 +2,7 @@
 ROS tests of the ``rimless_analyzer`` node, fed synthetic messages from the exact simulator.
 
 The test process publishes /clock, /rimless/status, /rimless/impact and
-/joint_states built with ros_messages.build_* from a model.simulate run and
+/joint_states built with ros_messages.build_* from a simulation.simulate run and
 checks /rimless/analysis/* against the closed forms.  Tolerance NOISE = 1e-5
 (ratios of errors above the 1e-9 relative noise floor; see test_analysis.py).
 All waits are on conditions (matching, message counts) with timeouts >= 10 s.
@@ -16,7 +16,7 @@ import tempfile
 
 import pytest
 
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 from rimless_ros.ros import topics
@@ -38,7 +38,7 @@ def run():
     """Return (params, impacts, stances) of a linear run that converges to the gait."""
     p = WheelParams(ALPHA, PHI)
     assert theory.walks(p, MODEL)
-    sim = model.simulate(p, MODEL, 60)
+    sim = simulation.simulate(p, MODEL, 60)
     assert len(sim.impacts) == 60
     return p, sim.impacts, sim.stances
 

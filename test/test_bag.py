@@ -3,7 +3,7 @@ Tests of ``rimless record`` / ``rimless replay`` (rimless_ros.cli.bag_io, record
 
 Bags are generated in temporary directories:
 
-* synthetic: a :func:`rimless_ros.core.hybrid.simulate` run written with rosbags
+* synthetic: a :func:`rimless_ros.core.simulation.simulate` run written with rosbags
   on the simulator's topics, types and QoS (joint states sampled with
   ``SimulationResult.sample``, impacts in ``ros_messages`` field order,
   status), in the order the simulator publishes them;
@@ -34,7 +34,7 @@ import pytest
 
 from rimless_ros.cli import bag_io
 from rimless_ros.cli import replay
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, simulation
 from rimless_ros.core.params import WheelParams
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
@@ -97,7 +97,7 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
             'theta_dot0': result.theta_dot0, 'paused': False, 'run_id': run_id,
             'pending_alpha': None, 'pending_phi': None})
 
-    result = model.simulate(params, model_name, steps)
+    result = simulation.simulate(params, model_name, steps)
     samples = result.sample(rate)
     out: List[Tuple[float, int, str, Any]] = [
         (0.0, 0, topics.STATUS.name, status(0.0, 'walking', 0))]

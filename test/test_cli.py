@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 
@@ -70,7 +70,7 @@ def test_simulate_json(m):
                           'theta_dot_plus', 'period', 'direction'}
     p = WheelParams(alpha, phi)
     assert out['params']['theta_dot0'] == pytest.approx(model.default_theta_dot0(p, m))
-    ref = model.simulate(p, m, 40)
+    ref = simulation.simulate(p, m, 40)
     assert [i['theta_dot_minus'] for i in out['impacts']] == list(
         ref.column('theta_dot_minus'))
     assert out['impacts'][-1]['theta_dot_minus'] == pytest.approx(
@@ -268,8 +268,8 @@ def test_simulate_jsonl_matches_json_and_the_core(args):
     for key in ('params', 'status', 'reason', 'rest_time', 'flight'):
         assert summary[key] == whole[key]
     values = dict(zip(args[::2], args[1::2]))
-    ref = model.simulate(WheelParams(values['--alpha'], values['--phi']), 'nonlinear',
-                         values['--steps'], values.get('--theta-dot0'))
+    ref = simulation.simulate(WheelParams(values['--alpha'], values['--phi']), 'nonlinear',
+                              values['--steps'], values.get('--theta-dot0'))
     assert summary['status'] == ref.status and summary['rest_time'] == ref.rest_time
     for name in ('time', 'theta_dot_minus', 'period'):  # exact: floats as repr
         assert [i[name] for i in impacts] == list(ref.column(name))

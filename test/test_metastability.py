@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from rimless_ros.core import hybrid, metastability as ms, terrain as ter
+from rimless_ros.core import hybrid, metastability as ms, simulation, terrain as ter
 from rimless_ros.core.params import ParameterError, WheelParams
 
 MODELS = ('nonlinear', 'linear')
@@ -66,8 +66,8 @@ def test_terrain_batch_equals_step_loop(model, sigma):
     params = WheelParams(alpha=alpha, phi=phi_bar)
     v0 = float(np.sqrt(2.0 * ms.Chain(alpha, phi_bar, sigma, model, 2).q_eq)
                * math.cos(alpha) * params.omega)
-    batch = hybrid.simulate(params, model, steps, v0,
-                            terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed=11))
+    batch = simulation.simulate(params, model, steps, v0,
+                                terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed=11))
     sim = hybrid.HybridSimulator(params, model, v0,
                                  terrain=ter.NormalTerrain(phi_bar, sigma, alpha, seed=11))
     loop = []
@@ -77,7 +77,7 @@ def test_terrain_batch_equals_step_loop(model, sigma):
             break
         loop.append(impact)
     assert len(batch) == len(loop) > 0
-    for name in hybrid.IMPACT_COLUMNS + ('phi', 'phi_next'):
+    for name in simulation.IMPACT_COLUMNS + ('phi', 'phi_next'):
         ref = np.array([getattr(i, name) for i in loop], dtype=float)
         np.testing.assert_allclose(batch.column(name), ref, rtol=1e-12, atol=0.0)
     assert batch.column('direction').tolist() == [
@@ -124,7 +124,7 @@ def test_sequence_terrain(tmp_path):
     path.write_text('# slopes [rad]\n0.1\n0.12\n0.08\n')
     seq = ter.SequenceTerrain.from_file(str(path), 0.4)
     np.testing.assert_array_equal(seq.slopes(0, 10), [0.1, 0.12, 0.08])
-    result = hybrid.simulate(WheelParams(alpha=0.4, phi=0.0), 'nonlinear', 2, 1.0, terrain=seq)
+    result = simulation.simulate(WheelParams(alpha=0.4, phi=0.0), 'nonlinear', 2, 1.0, terrain=seq)
     assert result.column('phi').tolist() == [0.1, 0.12]
     assert [s.params.phi for s in result.stances] == [0.1, 0.12, 0.08]
     with pytest.raises(ParameterError, match='terrain slope 1'):

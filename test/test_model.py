@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from rimless_ros.core import flows as stance
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, rest, simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import ParameterError, WheelParams
 
@@ -38,7 +38,7 @@ def test_converges_to_the_closed_form_gait(p, m):
     """theta_dot^-/+ and the period converge to theory (T* or the elliptic period)."""
     # The error shrinks by cos^2(alpha) per step: 400 steps reach round-off
     # for every alpha of the grid (cos^2(pi/3)^400 ... cos^2(pi/8)^400 < 1e-27).
-    result = model.simulate(p, m, 400)
+    result = simulation.simulate(p, m, 400)
     assert result.status == model.WALKING
     last = result.impacts[-1]
     assert last.theta_dot_minus == pytest.approx(theory.theta_dot_minus_eq(p, m), rel=1e-12)
@@ -52,7 +52,7 @@ def test_converges_to_the_closed_form_gait(p, m):
 @pytest.mark.parametrize('p,m', list(_grid()))
 def test_error_ratios_are_cos_alpha(p, m):
     """Delta theta_dot^+/Delta theta_dot^- -> R_bar, stance gain -> Q_bar, Delta K ratio -> eps."""
-    result = model.simulate(p, m, 400)
+    result = simulation.simulate(p, m, 400)
     v_minus = result.column('theta_dot_minus')
     v_plus = result.column('theta_dot_plus')
     d_minus = v_minus - theory.theta_dot_minus_eq(p, m)
@@ -82,7 +82,7 @@ def test_error_ratios_are_cos_alpha(p, m):
 @pytest.mark.parametrize('m', MODELS)
 def test_energy_is_constant_in_stance_and_jumps_at_impacts(m):
     p = WheelParams(math.pi / 6, 0.1)
-    result = model.simulate(p, m, 30)
+    result = simulation.simulate(p, m, 30)
     jumps = []
     for st in result.stances[:-1]:
         t = np.linspace(st.t0, st.t_end, 257)
@@ -99,7 +99,7 @@ def test_energy_is_constant_in_stance_and_jumps_at_impacts(m):
 @pytest.mark.parametrize('m', MODELS)
 def test_samples_are_consistent_with_impacts(m):
     p = WheelParams(math.pi / 5, 0.08)
-    result = model.simulate(p, m, 10)
+    result = simulation.simulate(p, m, 10)
     for st, impact in zip(result.stances, result.impacts):
         theta, theta_dot = st.sample(np.array([st.t0, st.t_end]))
         assert theta[0] == pytest.approx(st.theta0, abs=1e-15)
@@ -170,7 +170,7 @@ def test_roll_back_is_a_mirror_impact_then_rest(m):
     # Just below the rate that passes upright from theta^+ < 0.
     v_pass = math.sqrt(-stance.margin(m, p.omega, p.theta_plus, 0.0)) * (
         2 * p.omega if m == 'nonlinear' else 1.0)
-    result = model.simulate(p, m, 10, theta_dot0=0.9 * v_pass)
+    result = simulation.simulate(p, m, 10, theta_dot0=0.9 * v_pass)
     first = result.impacts[0]
     assert first.direction == model.BACKWARD
     assert first.theta_minus == p.theta_plus
@@ -195,7 +195,7 @@ def test_rest_time_matches_the_small_amplitude_sum(m):
     v_pass = math.sqrt(-stance.margin(m, p.omega, p.theta_plus, 0.0)) * (
         2 * p.omega if m == 'nonlinear' else 1.0)
     v0 = 1e-5 * v_pass
-    result = model.simulate(p, m, 10, theta_dot0=v0)
+    result = simulation.simulate(p, m, 10, theta_dot0=v0)
     assert result.status == model.AT_REST
     last = result.impacts[-1]
     lever = (lambda th: abs(math.sin(th))) if m == 'nonlinear' else abs
@@ -234,7 +234,7 @@ def test_excursion_times_against_an_independent_integrator(m):
 @pytest.mark.parametrize('alpha', [1e-9, 1e-7, 1e-3])
 def test_tiny_alpha_rocking_ends_quickly_and_finite(m, alpha):
     """Nearly round wheels: no O(1/alpha^2) loop, no division by zero (cos(alpha) -> 1)."""
-    result = model.simulate(WheelParams(alpha, 0.0), m, 3, theta_dot0=alpha)
+    result = simulation.simulate(WheelParams(alpha, 0.0), m, 3, theta_dot0=alpha)
     assert result.status == model.AT_REST
     assert result.impacts[-1].time < result.rest_time < math.inf
 
@@ -243,14 +243,14 @@ def test_linear_separatrix_start_is_asymptotic_rest():
     """v0 = -omega theta^+ exactly: the linear wheel creeps up to upright forever."""
     p = WheelParams(0.1094116097074823, -0.051930544916963264)
     v0 = -p.omega * p.theta_plus
-    result = model.simulate(p, 'linear', 3, theta_dot0=v0)
+    result = simulation.simulate(p, 'linear', 3, theta_dot0=v0)
     assert result.status == model.AT_REST and 'asymptotically' in result.reason
     assert result.rest_time == math.inf
 
 
 @pytest.mark.parametrize('m', MODELS)
 def test_resting_wheel_stays_on_the_ground(m):
-    result = model.simulate(WheelParams(0.6, 0.1), m, 5, theta_dot0=0.0)
+    result = simulation.simulate(WheelParams(0.6, 0.1), m, 5, theta_dot0=0.0)
     assert result.status == model.AT_REST and result.impacts == []
     samples = result.sample(50.0)
     assert np.all(samples['theta'] == 0.1 - 0.3) and np.all(samples['theta_dot'] == 0.0)
@@ -262,19 +262,19 @@ def test_no_gait_below_phi_min_comes_to_rest(m):
     phi = 0.8 * theory.phi_min(alpha, m)
     p = WheelParams(alpha, phi)
     assert not theory.walks(p, m)
-    result = model.simulate(p, m, 1000)  # default start: 1.5x the passing rate
+    result = simulation.simulate(p, m, 1000)  # default start: 1.5x the passing rate
     assert result.status == model.AT_REST
     # It walks a few steps, losing energy each time, until it is trapped.
     assert result.impacts[0].direction == model.FORWARD
-    assert model.trapped(p, m, result.impacts[-1].theta_dot_plus)
-    assert not any(model.trapped(p, m, i.theta_dot_plus) for i in result.impacts[:-1])
+    assert rest.trapped(p, m, result.impacts[-1].theta_dot_plus)
+    assert not any(rest.trapped(p, m, i.theta_dot_plus) for i in result.impacts[:-1])
 
 
 def test_nonlinear_threshold_separates_walking_from_rest():
     alpha = math.pi / 4
     phi_min = theory.phi_min(alpha, 'nonlinear')
-    above = model.simulate(WheelParams(alpha, phi_min * 1.02), 'nonlinear', 600)
-    below = model.simulate(WheelParams(alpha, phi_min * 0.98), 'nonlinear', 600)
+    above = simulation.simulate(WheelParams(alpha, phi_min * 1.02), 'nonlinear', 600)
+    below = simulation.simulate(WheelParams(alpha, phi_min * 0.98), 'nonlinear', 600)
     assert above.status == model.WALKING
     assert below.status == model.AT_REST
     # The linear threshold lies elsewhere: just above the nonlinear one, the
@@ -286,7 +286,7 @@ def test_nonlinear_threshold_separates_walking_from_rest():
 def test_lift_off_stops_where_leg_force_vanishes(m):
     p = WheelParams(math.pi / 6, 0.1)
     v_max_plus = math.sqrt(p.omega ** 2 * math.cos(p.theta_plus))
-    result = model.simulate(p, m, 10, theta_dot0=0.97 * v_max_plus)
+    result = simulation.simulate(p, m, 10, theta_dot0=0.97 * v_max_plus)
     assert result.status == model.FLIGHT
     f = result.flight
     assert p.theta_plus < f['theta'] < p.theta_minus
@@ -301,7 +301,7 @@ def test_lift_off_stops_where_leg_force_vanishes(m):
 @pytest.mark.parametrize('m', MODELS)
 def test_immediate_lift_off(m):
     p = WheelParams(math.pi / 6, 0.1)
-    result = model.simulate(p, m, 10, theta_dot0=1.01 * p.omega)
+    result = simulation.simulate(p, m, 10, theta_dot0=1.01 * p.omega)
     assert result.status == model.FLIGHT
     assert result.flight['time'] == 0.0
     assert result.impacts == []
@@ -313,13 +313,13 @@ def test_above_phi_max_the_steady_gait_flies():
     assert not theory.walks(p, 'nonlinear')
     v_plus = math.cos(alpha) * float(
         theory.theta_dot_minus_eq_raw(alpha, p.phi, p.omega, 'nonlinear'))
-    result = model.simulate(p, 'nonlinear', 50, theta_dot0=v_plus)
+    result = simulation.simulate(p, 'nonlinear', 50, theta_dot0=v_plus)
     assert result.status == model.FLIGHT
 
 
 def test_balanced_upright_is_at_rest():
     p = WheelParams(0.4, 0.2)  # theta^+ = 0: the new leg lands vertical
-    result = model.simulate(p, 'nonlinear', 5, theta_dot0=0.0)
+    result = simulation.simulate(p, 'nonlinear', 5, theta_dot0=0.0)
     assert result.status == model.AT_REST
 
 
@@ -350,7 +350,7 @@ def test_parameter_change_takes_effect_at_next_impact(m):
 
 def test_feet_advance_along_the_slope():
     p = WheelParams(math.pi / 6, 0.1, leg_length=0.8)
-    result = model.simulate(p, 'nonlinear', 5)
+    result = simulation.simulate(p, 'nonlinear', 5)
     step = 2 * p.leg_length * math.sin(p.alpha / 2)
     for a, b in zip(result.stances, result.stances[1:]):
         assert b.foot_x - a.foot_x == pytest.approx(step * math.cos(p.phi), rel=1e-14)
@@ -394,14 +394,14 @@ def test_invalid_parameters_name_the_parameter_and_range(kwargs, needle):
 @pytest.mark.parametrize('bad', [-0.1, float('nan'), float('inf'), 'fast'])
 def test_invalid_theta_dot0(bad):
     with pytest.raises(ParameterError, match=r'theta_dot0 must be a finite number in \[0, inf\)'):
-        model.simulate(WheelParams(0.5, 0.1), 'nonlinear', 3, theta_dot0=bad)
+        simulation.simulate(WheelParams(0.5, 0.1), 'nonlinear', 3, theta_dot0=bad)
 
 
 def test_invalid_model_and_steps():
     with pytest.raises(ParameterError, match='model must be one of nonlinear | linear'):
-        model.simulate(WheelParams(0.5, 0.1), 'chaotic', 3)
+        simulation.simulate(WheelParams(0.5, 0.1), 'chaotic', 3)
     with pytest.raises(ParameterError, match='steps must be an integer'):
-        model.simulate(WheelParams(0.5, 0.1), 'linear', -1)
+        simulation.simulate(WheelParams(0.5, 0.1), 'linear', -1)
 
 
 @pytest.mark.parametrize('m', MODELS)
@@ -416,7 +416,7 @@ def test_invalid_model_and_steps():
 def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
     """simulate() batches regular steps (K recurrence, eq. 2.01): same as step()."""
     p = WheelParams(alpha, phi)
-    batched = model.simulate(p, m, 300, theta_dot0=v0)
+    batched = simulation.simulate(p, m, 300, theta_dot0=v0)
     sim = model.HybridSimulator(p, m, v0)
     stepped = []
     while len(stepped) < 300 and not sim.done:
@@ -428,7 +428,7 @@ def test_closed_form_batches_equal_step_by_step(m, alpha, phi, v0):
     assert len(batched) == len(stepped)
     # Round-off only; 1e-12 because a 1e-6 rad stance's period is a difference
     # of two nearly equal elliptic integrals (and next to the separatrix).
-    for name in model.IMPACT_COLUMNS:
+    for name in simulation.IMPACT_COLUMNS:
         np.testing.assert_allclose(batched.column(name),
                                    [getattr(i, name) for i in stepped], rtol=1e-12, atol=0)
     assert [i.direction for i in batched.impacts] == [i.direction for i in stepped]
@@ -467,7 +467,7 @@ def test_halt_time_and_joint_samples():
 def test_alpha_next_to_pi_half_comes_to_rest(alpha, m):
     """sin^2(alpha) rounds to 1 there: the rest time must not take log1p(-1)."""
     p = WheelParams(alpha, 0.0)
-    result = model.simulate(p, m, 5, theta_dot0=0.5)
+    result = simulation.simulate(p, m, 5, theta_dot0=0.5)
     assert result.status == 'at_rest'
     impact = result.impacts[-1]
     # One impact, then bounces at v_k = |theta_dot^+| cos(alpha)^k, far below
@@ -485,8 +485,8 @@ def test_log_cos_is_accurate_at_both_ends():
     for alpha in (1e-9, 1e-4, 0.3, 1.2, 1.57079632679, math.nextafter(math.pi / 2, 0.0)):
         expected = math.log(math.cos(alpha)) if alpha > 0.1 else math.log1p(
             -math.sin(alpha) ** 2) / 2
-        assert model.log_cos(alpha) == pytest.approx(expected, rel=1e-15)
-    assert model.log_cos(1e-9) == pytest.approx(-0.5e-18, rel=1e-12)  # -alpha^2/2
+        assert rest.log_cos(alpha) == pytest.approx(expected, rel=1e-15)
+    assert rest.log_cos(1e-9) == pytest.approx(-0.5e-18, rel=1e-12)  # -alpha^2/2
 
 
 @pytest.mark.parametrize('kwargs,needle', [
@@ -510,10 +510,10 @@ def test_extreme_scales_inside_the_range_simulate_finitely(mass, leg_length, gra
     assert p.omega == pytest.approx(math.sqrt(gravity / leg_length), rel=1e-15)
     assert math.isfinite(p.omega) and math.isfinite(p.p_max) and p.p_max > 0
     for m in MODELS:
-        result = model.simulate(p, m, 50)
+        result = simulation.simulate(p, m, 50)
         assert result.status == 'walking'
         # The period scales as 1/omega: omega T equals that of the unit wheel.
-        unit = model.simulate(WheelParams(math.pi / 6, 0.1, gravity=1.0), m, 50)
+        unit = simulation.simulate(WheelParams(math.pi / 6, 0.1, gravity=1.0), m, 50)
         np.testing.assert_allclose(result.column('period') * p.omega,
                                    unit.column('period'), rtol=1e-11)
         energy = theory.kinetic_energy(p, float(result.column('theta_dot_minus')[-1]))
@@ -544,9 +544,9 @@ def test_random_values_inside_every_documented_range_never_crash():
         v0 = [None, 0.0, rng.uniform(0, 3) * p.omega,
               10.0 ** rng.uniform(-12, 1) * p.omega][rng.integers(4)]
         m = MODELS[rng.integers(2)]
-        result = model.simulate(p, m, int(rng.choice([1, 5, 60])), theta_dot0=v0)
+        result = simulation.simulate(p, m, int(rng.choice([1, 5, 60])), theta_dot0=v0)
         assert result.status in model.STATUSES
-        for name in model.IMPACT_COLUMNS:
+        for name in simulation.IMPACT_COLUMNS:
             assert np.isfinite(result.column(name)).all(), (p, m, v0, name)
         assert result.rest_time is None or result.rest_time >= 0.0
         ran += 1
@@ -567,11 +567,11 @@ def test_random_values_inside_every_documented_range_never_crash():
 def test_impact_stream_equals_simulate(m, alpha, phi, v0, steps):
     from rimless_ros.core.streaming import ImpactStream
     p = WheelParams(alpha, phi)
-    ref = model.simulate(p, m, steps, theta_dot0=v0)
+    ref = simulation.simulate(p, m, steps, theta_dot0=v0)
     stream = ImpactStream(p, m, steps, theta_dot0=v0)
     chunks = list(stream)
-    assert all(0 < len(c['step']) <= model.BATCH_SIZE for c in chunks)
-    for name in model.IMPACT_COLUMNS:
+    assert all(0 < len(c['step']) <= simulation.BATCH_SIZE for c in chunks)
+    for name in simulation.IMPACT_COLUMNS:
         got = np.concatenate([c[name] for c in chunks]) if chunks else np.empty(0)
         np.testing.assert_array_equal(got, ref.column(name))  # bit for bit
     forward = np.concatenate([c['forward'] for c in chunks]) if chunks else np.empty(0, bool)
@@ -584,7 +584,7 @@ def test_impact_stream_equals_simulate(m, alpha, phi, v0, steps):
 def test_impact_stream_with_small_chunks_agrees_to_round_off():
     from rimless_ros.core.streaming import ImpactStream
     p = WheelParams(math.pi / 4, 0.066)
-    ref = model.simulate(p, 'nonlinear', 300, theta_dot0=2.5)
+    ref = simulation.simulate(p, 'nonlinear', 300, theta_dot0=2.5)
     chunks = list(ImpactStream(p, 'nonlinear', 300, theta_dot0=2.5, chunk_size=3))
     assert max(len(c['step']) for c in chunks) <= 3
     np.testing.assert_allclose(np.concatenate([c['theta_dot_minus'] for c in chunks]),

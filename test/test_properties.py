@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from rimless_ros.core import flows as stance
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import phi_limit, WheelParams
 from scipy.integrate import quad
@@ -32,7 +32,7 @@ def _energy(p, m, theta, theta_dot):
 @given(wheels())
 def test_invariants_hold(case):
     p, m, v0 = case
-    result = model.simulate(p, m, 25, theta_dot0=v0)
+    result = simulation.simulate(p, m, 25, theta_dot0=v0)
     assert result.status in model.STATUSES
     cos_a = math.cos(p.alpha)
     t_prev = 0.0

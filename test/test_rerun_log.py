@@ -19,7 +19,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from rimless_ros.core import hybrid as model
+from rimless_ros.core import hybrid as model, simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import WheelParams
 from rimless_ros.core.pipeline import AnalysisPipeline
@@ -71,7 +71,7 @@ def feed(logger, result, rate=RATE, late_impacts=False):
 @pytest.fixture(scope='module')
 def linear_run(tmp_path_factory):
     params = WheelParams(alpha=ALPHA, phi=PHI)
-    result = model.simulate(params, 'linear', STEPS)
+    result = simulation.simulate(params, 'linear', STEPS)
     path = str(tmp_path_factory.mktemp('rrd') / 'linear.rrd')
     logger = RerunLogger('file', path, batch_size=64)
     samples = feed(logger, result)
@@ -189,7 +189,7 @@ def test_events_logged(linear_run):
 
 def test_late_impact_resends_the_wheel(tmp_path):
     params = WheelParams(alpha=ALPHA, phi=PHI)
-    result = model.simulate(params, 'linear', 6)
+    result = simulation.simulate(params, 'linear', 6)
     path = str(tmp_path / 'late.rrd')
     samples = feed(RerunLogger('file', path, batch_size=2), result, late_impacts=True)
     rrd = read_rrd(path)
@@ -273,7 +273,7 @@ def test_close_is_idempotent_and_array_input(tmp_path):
 
 def _mlg_run(params, mdl='nonlinear', steps=4, theta_dot0=None):
     """Return (simulation, ImpactRecords) of a run with the mass etc. of ``params``."""
-    result = model.simulate(params, mdl, steps, theta_dot0=theta_dot0)
+    result = simulation.simulate(params, mdl, steps, theta_dot0=theta_dot0)
     recs = [ImpactRecord(i, params.mass, params.leg_length, params.gravity, mdl, RUN_ID)
             for i in result.impacts]
     return result, recs
@@ -501,7 +501,7 @@ def test_grpc_mode_streams_to_a_local_server(tmp_path):
             out += chunk
         assert f'127.0.0.1:{port}'.encode() in out
         params = WheelParams(alpha=ALPHA, phi=PHI)
-        result = model.simulate(params, 'linear', 4)
+        result = simulation.simulate(params, 'linear', 4)
         logger = RerunLogger('grpc', f'rerun+http://127.0.0.1:{port}/proxy')
         samples = feed(logger, result)
         assert logger.closed

@@ -1,7 +1,7 @@
 """
 The ``rimless_simulator`` node as a real process over real DDS.
 
-Compared with the core (``model.simulate``) the node must be exact: it runs
+Compared with the core (``simulation.simulate``) the node must be exact: it runs
 the same HybridSimulator, so impact values agree to round-off.
 """
 
@@ -10,8 +10,9 @@ import signal
 
 import pytest
 from rimless_ros.core import theory
-from rimless_ros.core.hybrid import default_theta_dot0, simulate
+from rimless_ros.core.hybrid import default_theta_dot0
 from rimless_ros.core.params import WheelParams
+from rimless_ros.core.simulation import simulate
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 from ros_helpers import (get_parameters, set_parameters, start_node, TestNode)
@@ -98,7 +99,7 @@ def _contiguous(impacts) -> bool:
 
 
 def test_streams_agree_with_core_simulation():
-    """Joint states, clock and impacts flow; impacts equal model.simulate to round-off."""
+    """Joint states, clock and impacts flow; impacts equal simulation.simulate to round-off."""
     steps = 40
     alpha, phi = 0.45, 0.08
     # 5 x real time: 500 samples/s (and as many /clock messages), which the Python

@@ -22,9 +22,7 @@ Terminal outcomes (statuses):
   between the two feet, every bounce cos(alpha) slower: a Zeno sequence with
   infinitely many impacts in finite time.  The simulation stops there, does
   not loop through the Zeno sequence, and reports the instant the rocking
-  dies out, ``rest_time`` (the sum of the remaining bounce times, summed
-  exactly down to a speed of :data:`REST_SPEED_FRACTION` * omega and in closed
-  form below it);
+  dies out, ``rest_time`` (:mod:`rimless_ros.core.rest`);
 * ``flight``: the leg force m (g cos(theta) - l theta_dot^2) would become
   negative (lift-off); the simulation stops where it reaches zero.
 
@@ -36,19 +34,21 @@ new parameters, so each stance has exactly one (alpha, phi).
 Rough terrain (:mod:`rimless_ros.core.terrain`) uses the same rule: with a
 ``terrain``, stance i gets the slope ``terrain.slope(i)`` when it begins
 (stance 0 at reset, stance i after impact i), in both the step-by-step and
-the closed-form batch path.
+the closed-form batch path (:mod:`rimless_ros.core.batches`, eq. 2.01).
+Whole runs: :func:`rimless_ros.core.simulation.simulate`.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 import math
-from typing import Dict, List, Optional, TYPE_CHECKING
+from typing import Dict, Optional, TYPE_CHECKING
 
 import numpy as np
 
 from rimless_ros.core import flows as flow
 from rimless_ros.core.params import check_model, ParameterError, WheelParams
+from rimless_ros.core.rest import rocking_rest_time, trapped
 
 if TYPE_CHECKING:
     from rimless_ros.core.terrain import Terrain
@@ -60,12 +60,6 @@ STATUSES = (WALKING, AT_REST, FLIGHT)
 
 FORWARD = 'forward'
 BACKWARD = 'backward'
-
-REST_SPEED_FRACTION = 1e-9
-"""
-Below |theta_dot| = REST_SPEED_FRACTION * omega the remaining rocking
-bounces are summed with the small-speed closed form t = 2 v / (omega^2 |sin
-theta|) (relative error O(v^2))."""
 
 
 @dataclass(frozen=True)
@@ -269,78 +263,6 @@ def initial_foot(params: WheelParams) -> tuple:
             -params.leg_length * math.cos(params.theta_plus))
 
 
-def trapped(params: WheelParams, model: str, theta_dot: float) -> bool:
-    """
-    Tell whether speed ``theta_dot`` at a double-support posture passes neither barrier.
-
-    The barriers over the two feet are m g l (1 - cos(theta)) (nonlinear) or
-    m g l theta^2 / 2 (linear) at theta = phi -/+ alpha/2; both exist only if
-    phi - alpha/2 < 0 < phi + alpha/2.
-    """
-    lo, hi = params.theta_plus, params.theta_minus
-    if not lo < 0.0 < hi:
-        return False
-    omega = params.omega
-    return (flow.margin(model, omega, lo, theta_dot) < 0.0
-            and flow.margin(model, omega, hi, theta_dot) < 0.0)
-
-
-def log_cos(alpha: float) -> float:
-    """
-    Return ln cos(alpha) for alpha in (0, pi/2), accurate at both ends.
-
-    ln cos(alpha) = 0.5 ln(1 - sin^2(alpha)) = 0.5 log1p(-sin^2(alpha)) has no
-    cancellation for nearly round wheels (alpha -> 0), but within ~1e-8 rad of
-    pi/2 sin^2(alpha) rounds to 1 and log1p(-1) is a domain error (issue 8);
-    there cos(alpha) itself is accurate to round-off (and > 0 for every float
-    below pi/2), so ln cos(alpha) is taken directly.
-    """
-    if alpha < math.pi / 4.0:
-        return 0.5 * math.log1p(-math.sin(alpha) ** 2)
-    return math.log(math.cos(alpha))
-
-
-MAX_BOUNCES = 200_000
-"""Rocking bounces summed exactly by :func:`rocking_rest_time`; beyond, the small-speed tail."""
-
-
-def rocking_rest_time(params: WheelParams, model: str, theta: float, speed: float) -> float:
-    """
-    Return the time [s] a trapped wheel needs to come to rest from a post-impact state.
-
-    Sums the remaining Zeno bounces: the k-th excursion leaves its
-    double-support posture (``theta``, then the other foot, alternating) with
-    rate v_k = |speed| cos(alpha)^k and comes back
-    (:func:`stance.excursion_times`, exact, vectorized).  Bounces are summed
-    down to v = :data:`REST_SPEED_FRACTION` * omega, at most
-    :data:`MAX_BOUNCES` of them (only a wheel with alpha below ~0.01 rad needs
-    more); the rest is the small-speed tail sum_k 2 v_k / (omega^2 |sin
-    theta_k|) (relative error O(v^2 / barrier speed^2); |theta_k| for the
-    linear model) in closed form, with 1 - cos^2(alpha) = sin^2(alpha).
-    """
-    omega = params.omega
-    alpha = params.alpha
-    lo, hi = params.theta_plus, params.theta_minus
-    first, second = (lo, hi) if theta == lo else (hi, lo)
-    sin2 = math.sin(alpha) ** 2
-    log_ratio = log_cos(alpha)
-    v0 = abs(speed)
-    floor = REST_SPEED_FRACTION * omega
-    needed = math.log(v0 / floor) / -log_ratio if v0 > floor else 0.0
-    n = int(min(math.ceil(needed), MAX_BOUNCES))
-    speeds = v0 * np.exp(np.arange(n) * log_ratio)
-    total = float(np.sum(flow.excursion_times(model, omega, first, speeds[0::2]))
-                  + np.sum(flow.excursion_times(model, omega, second, speeds[1::2])))
-    v_n = v0 * math.exp(n * log_ratio)
-    here, there = (first, second) if n % 2 == 0 else (second, first)
-
-    def lever(th: float) -> float:
-        return abs(math.sin(th)) if model == flow.NONLINEAR else abs(th)
-    ratio = math.exp(log_ratio)
-    tail = 2.0 * v_n / (omega * omega) * (1.0 / lever(here) + ratio / lever(there)) / sin2
-    return total + tail
-
-
 def default_theta_dot0(params: WheelParams, model: str) -> float:
     """
     Return the default initial rate [rad/s] at theta^+ = phi - alpha/2.
@@ -533,94 +455,19 @@ class HybridSimulator:
         """
         Advance through up to ``max_impacts`` regular forward steps at once.
 
-        A regular step starts at theta^+ = phi - alpha/2 moving downhill,
-        passes upright and lands at theta^- = alpha/2 + phi with a
-        non-negative leg force throughout.  Between impacts the kinetic
-        energy obeys K^-_{i+1} = epsilon K^-_i + Delta E exactly (eq. 2.01,
-        both models), so theta_dot^-_i is known in closed form:
-        v_i^2 = epsilon^{i-1} v_1^2 + rise (1 - epsilon^{i-1}) / (1 -
-        epsilon), with rise = theta_dot^-^2 - theta_dot^+^2 of one stance
-        (eq. 3.05 energy conservation).  Periods follow from
-        :func:`stance.forward_periods`.  The simulator ends in exactly the
-        state that as many :meth:`step` calls would give (to round-off).
-
-        Returns the impact columns (``step, time, theta_minus,
-        theta_dot_minus, theta_plus, theta_dot_plus, period``) or ``None``
-        when no regular step can be batched (pending parameters, a terminal
-        status, a stance that is not a regular forward one).  With a terrain
-        the batch is :func:`rimless_ros.core.terrain.advance_terrain_batch`
-        (its columns add ``phi`` and ``phi_next``).
+        The closed form of eq. 2.01 (:func:`rimless_ros.core.batches.advance_regular_batch`;
+        with a terrain :func:`rimless_ros.core.terrain.advance_terrain_batch`, whose
+        columns add ``phi`` and ``phi_next``).  The simulator ends in exactly the state
+        that as many :meth:`step` calls would give (to round-off).  Returns the impact
+        columns (``step, time, theta_minus, theta_dot_minus, theta_plus, theta_dot_plus,
+        period``) or ``None`` when no regular step can be batched (pending parameters, a
+        terminal status, a stance that is not a regular forward one).
         """
         if self.terrain is not None:
             from rimless_ros.core.terrain import advance_terrain_batch
             return advance_terrain_batch(self, max_impacts)
-        st = self.stance
-        p = st.params
-        if (self.done or self._pending is not None or max_impacts < 2
-                or st.end != FORWARD or st.theta0 != p.theta_plus or p.theta_minus <= 0.0):
-            return None
-        omega = p.omega
-        n = int(max_impacts)
-        cos_a = math.cos(p.alpha)
-        # 1 - epsilon = sin^2(alpha) and epsilon^k = exp(2 k ln cos(alpha)) with
-        # :func:`log_cos`: no cancellation for nearly round wheels (alpha -> 0),
-        # no domain error next to alpha = pi/2.
-        sin2 = math.sin(p.alpha) ** 2
-        rise = flow.speed_squared_at(self.model, omega, p.theta_plus, 0.0, p.theta_minus)
-        v1_sq = st.theta_dot_end * st.theta_dot_end
-        k_log_eps = np.arange(n, dtype=float) * (2.0 * log_cos(p.alpha))
-        # v_k^2 = eps^k v_1^2 + rise (1 - eps^k) / (1 - eps): two positive terms
-        # (downhill), 1 - eps^k = -expm1(k log eps), so no cancellation even
-        # when s_eq = rise / sin^2(alpha) is huge.  On uphill slopes (rise < 0)
-        # the rates die out: a negative square is NaN, which fails the
-        # regularity tests below and ends the batch.
-        with np.errstate(invalid='ignore'):
-            v_minus = np.sqrt(np.exp(k_log_eps) * v1_sq - rise * np.expm1(k_log_eps) / sin2)
-        v_minus[0] = st.theta_dot_end
-        v_plus_after = cos_a * v_minus
-        v_plus_before = np.concatenate(([st.theta_dot0], v_plus_after[:-1]))
-        # Regularity of stance j (j >= 2 here; the first one is already solved).
-        g, ell = p.gravity, p.leg_length
-        if p.theta_plus < 0.0:
-            passes = flow_margin_vec(self.model, omega, p.theta_plus, v_plus_before) > 0.0
-        else:
-            passes = np.ones(n, dtype=bool)
-        force_ok = ((g * math.cos(p.theta_minus) - ell * v_minus ** 2 >= 0.0)
-                    & (g * math.cos(p.theta_plus) - ell * v_plus_before ** 2 >= 0.0))
-        regular = passes & force_ok
-        regular[0] = True
-        bad = np.flatnonzero(~regular)
-        count = int(bad[0]) if bad.size else n
-        v_minus = v_minus[:count]
-        v_plus_after = v_plus_after[:count]
-        periods = flow.forward_periods(self.model, omega, p.theta_plus, p.theta_minus,
-                                       v_plus_before[:count], v_minus)
-        periods[0] = st.duration
-        times = st.t0 + np.cumsum(periods)
-        steps = self.step_index + 1 + np.arange(count)
-        # The last regular stance, rebuilt as step() would have left it ...
-        offset = st.wheel_offset + (count - 1) * (p.theta_minus - p.theta_plus)
-        dx, dz = next_foot(0.0, 0.0, p.theta_minus, p.theta_plus, ell)
-        last = Stance(params=p, model=self.model,
-                      t0=float(times[-2]) if count > 1 else st.t0,
-                      theta0=p.theta_plus,
-                      theta_dot0=float(v_plus_before[count - 1]), end=FORWARD,
-                      duration=float(periods[-1]), theta_end=p.theta_minus,
-                      theta_dot_end=float(v_minus[-1]), wheel_offset=offset,
-                      foot_x=st.foot_x + (count - 1) * dx, foot_z=st.foot_z + (count - 1) * dz)
-        # ... and the impact that ends it opens the next stance.
-        self.step_index += count
-        self._enter_stance(last, p, p.theta_plus, float(v_plus_after[-1]))
-        return {'step': steps, 'time': times, 'theta_minus': np.full(count, p.theta_minus),
-                'theta_dot_minus': v_minus, 'theta_plus': np.full(count, p.theta_plus),
-                'theta_dot_plus': v_plus_after, 'period': periods}
-
-
-def flow_margin_vec(model: str, omega: float, theta: float, theta_dot: np.ndarray) -> np.ndarray:
-    """Vectorized :func:`stance.margin` over rates at one angle."""
-    if model == flow.NONLINEAR:
-        return theta_dot * theta_dot / (4.0 * omega * omega) - math.sin(theta / 2.0) ** 2
-    return theta_dot * theta_dot - omega * omega * theta * theta
+        from rimless_ros.core.batches import advance_regular_batch
+        return advance_regular_batch(self, max_impacts)
 
 
 def check_theta_dot0(value: object) -> float:
@@ -630,164 +477,3 @@ def check_theta_dot0(value: object) -> float:
         raise ParameterError(f'theta_dot0 must be a finite number in [0, inf) rad/s, '
                              f'got {value!r}')
     return float(value)
-
-
-IMPACT_COLUMNS = ('step', 'time', 'theta_minus', 'theta_dot_minus', 'theta_plus',
-                  'theta_dot_plus', 'period')
-"""Numeric :class:`Impact` fields stored column-wise by :class:`SimulationResult`."""
-
-BATCH_SIZE = 4096
-"""Regular steps handled per :meth:`HybridSimulator.advance_batch` call in :func:`simulate`."""
-
-
-@dataclass
-class SimulationResult:
-    """
-    Outcome of :func:`simulate` (one parameter set for the whole run).
-
-    ``status`` is one of :data:`STATUSES`; ``reason`` explains it.
-    ``rest_time`` [s] is set for ``at_rest``; ``flight`` holds the lift-off
-    state (time, theta, theta_dot) for ``flight``.  Impacts are stored as
-    columns (:meth:`column`); :attr:`impacts` and :attr:`stances` build the
-    record objects on first use.
-    """
-
-    params: WheelParams
-    model: str
-    theta_dot0: float
-    status: str
-    reason: str
-    columns: Dict[str, np.ndarray]
-    forward: np.ndarray
-    first_stance: Stance
-    last_stance: Stance
-    rest_time: Optional[float] = None
-    flight: Optional[Dict[str, float]] = None
-    _impacts: Optional[List[Impact]] = field(default=None, repr=False)
-    _stances: Optional[List[Stance]] = field(default=None, repr=False)
-
-    def __len__(self) -> int:
-        """Return the number of impacts."""
-        return int(self.forward.size)
-
-    def column(self, name: str) -> np.ndarray:
-        """Return one numeric impact field (see :data:`IMPACT_COLUMNS`) over all impacts."""
-        if name == 'direction':
-            return np.where(self.forward, 1.0, -1.0)
-        return self.columns[name]
-
-    @property
-    def impacts(self) -> List[Impact]:
-        """Return the impacts as :class:`Impact` records."""
-        if self._impacts is None:
-            p = self.params
-            c = self.columns
-            self._impacts = [
-                Impact(step=int(c['step'][k]), time=float(c['time'][k]),
-                       theta_minus=float(c['theta_minus'][k]),
-                       theta_dot_minus=float(c['theta_dot_minus'][k]),
-                       theta_plus=float(c['theta_plus'][k]),
-                       theta_dot_plus=float(c['theta_dot_plus'][k]),
-                       period=float(c['period'][k]),
-                       direction=FORWARD if self.forward[k] else BACKWARD,
-                       alpha=p.alpha, phi=float(c['phi'][k]) if 'phi' in c else p.phi,
-                       alpha_next=p.alpha,
-                       phi_next=float(c['phi_next'][k]) if 'phi_next' in c else p.phi)
-                for k in range(len(self))]
-        return self._impacts
-
-    @property
-    def stances(self) -> List[Stance]:
-        """Return every stance phase, the first (t = 0) to the last (after the last impact)."""
-        if self._stances is None:
-            out = [self.first_stance]
-            for impact in self.impacts[:-1]:
-                prev = out[-1]
-                nxt = self.impacts[len(out)]
-                fx, fz = next_foot(prev.foot_x, prev.foot_z, impact.theta_minus,
-                                   impact.theta_plus, self.params.leg_length)
-                out.append(Stance(
-                    params=(self.params if impact.phi_next == self.params.phi
-                            else self.params.replace(phi=impact.phi_next)),
-                    model=self.model, t0=impact.time,
-                    theta0=impact.theta_plus, theta_dot0=impact.theta_dot_plus,
-                    end=nxt.direction, duration=nxt.period, theta_end=nxt.theta_minus,
-                    theta_dot_end=nxt.theta_dot_minus,
-                    wheel_offset=prev.wheel_offset + impact.theta_minus - impact.theta_plus,
-                    foot_x=fx, foot_z=fz))
-            if len(self):
-                out.append(self.last_stance)
-            self._stances = out
-        return self._stances
-
-    def sample(self, rate: float, t_max: Optional[float] = None) -> Dict[str, np.ndarray]:
-        """
-        Sample all stances on the grid k / ``rate`` [Hz].
-
-        Returns arrays ``time`` [s], ``theta`` [rad], ``theta_dot`` [rad/s],
-        ``wheel_rotation`` [rad] and ``stance`` (index into :attr:`stances`).
-        A final stance without an end (rest) is sampled for 1 s.
-        """
-        out_t, out_th, out_v, out_w, out_s = [], [], [], [], []
-        stances = self.stances
-        for k, st in enumerate(stances):
-            end = st.t_end if math.isfinite(st.t_end) else st.t0 + 1.0
-            if t_max is not None:
-                end = min(end, t_max)
-            t = np.arange(math.ceil(st.t0 * rate), math.floor(end * rate) + 1) / rate
-            t = t[(t >= st.t0) & (t < end)] if k + 1 < len(stances) else t[t >= st.t0]
-            th, w, v = st.sample_joint(t)
-            out_t.append(t)
-            out_th.append(th)
-            out_v.append(v)
-            out_w.append(w)
-            out_s.append(np.full(t.shape, k, dtype=int))
-        return {'time': np.concatenate(out_t), 'theta': np.concatenate(out_th),
-                'theta_dot': np.concatenate(out_v), 'wheel_rotation': np.concatenate(out_w),
-                'stance': np.concatenate(out_s)}
-
-
-def simulate(params: WheelParams, model: str = flow.NONLINEAR, steps: int = 50,
-             theta_dot0: Optional[float] = None,
-             terrain: Optional['Terrain'] = None) -> SimulationResult:
-    """
-    Simulate up to ``steps`` impacts from theta = phi - alpha/2, theta_dot = theta_dot0.
-
-    ``theta_dot0`` [rad/s] >= 0, default :func:`default_theta_dot0`.  Runs of
-    regular forward steps are computed in closed-form batches
-    (:meth:`HybridSimulator.advance_batch`), every other impact one by one
-    (:meth:`HybridSimulator.step`).  Stances are rebuilt from the impacts on
-    demand (:attr:`SimulationResult.stances`).  With a ``terrain`` (a slope
-    per stance, see :class:`HybridSimulator`) the columns add ``phi`` (slope of
-    the stance each impact ends) and ``phi_next``; ``params`` keeps the given
-    parameters (its phi is replaced stance by stance).
-    """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-        raise ParameterError(f'steps must be an integer in [0, inf), got {steps!r}')
-    sim = HybridSimulator(params, model, theta_dot0, terrain=terrain)
-    names = IMPACT_COLUMNS + (('phi', 'phi_next') if terrain is not None else ())
-    first = sim.stance
-    chunks: List[Dict[str, np.ndarray]] = []
-    forward: List[np.ndarray] = []
-    done = 0
-    while done < steps and not sim.done:
-        batch = sim.advance_batch(min(BATCH_SIZE, steps - done))
-        if batch is None:
-            impact = sim.step()
-            if impact is None:
-                break
-            batch = {name: np.array([float(getattr(impact, name))]) for name in names}
-            forward.append(np.array([impact.direction == FORWARD]))
-        else:
-            forward.append(np.ones(batch['step'].size, dtype=bool))
-        chunks.append(batch)
-        done += batch['step'].size
-    columns = {name: (np.concatenate([c[name] for c in chunks]) if chunks else np.empty(0))
-               for name in names}
-    return SimulationResult(
-        params=params, model=sim.model, theta_dot0=first.theta_dot0, status=sim.status,
-        reason=sim.reason if sim.done else f'{done} impacts simulated',
-        columns=columns,
-        forward=np.concatenate(forward) if forward else np.empty(0, dtype=bool),
-        first_stance=first, last_stance=sim.stance, rest_time=sim.rest_time,
-        flight=sim.flight_state)

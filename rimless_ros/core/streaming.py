@@ -1,9 +1,10 @@
 """
 Impacts of a long simulation in chunks of numpy columns, in constant memory.
 
-:func:`rimless_ros.core.hybrid.simulate` keeps every impact (about 60 bytes
-per impact as columns); :class:`ImpactStream` runs the same loop (closed-form
-batches of regular steps, :meth:`HybridSimulator.advance_batch`, and
+:func:`rimless_ros.core.simulation.simulate` keeps every impact (about 60 bytes
+per impact as columns); :class:`ImpactStream` runs the same loop
+(:func:`rimless_ros.core.simulation.impact_runs`: closed-form batches of
+regular steps, :meth:`HybridSimulator.advance_batch`, and
 :meth:`HybridSimulator.step` for every other impact) but hands the impacts
 out as chunks of at most ``chunk_size`` impacts and keeps none of them, so
 ``rimless simulate --json/--jsonl`` streams any number of steps in memory
@@ -17,8 +18,9 @@ from typing import Dict, Iterator, List, Optional
 import numpy as np
 
 from rimless_ros.core import flows as flow
-from rimless_ros.core.hybrid import BATCH_SIZE, FORWARD, HybridSimulator, IMPACT_COLUMNS
+from rimless_ros.core.hybrid import FORWARD, HybridSimulator, Impact
 from rimless_ros.core.params import ParameterError, WheelParams
+from rimless_ros.core.simulation import BATCH_SIZE, IMPACT_COLUMNS, impact_runs
 
 CHUNK_SIZE = BATCH_SIZE
 """
@@ -31,12 +33,12 @@ class ImpactStream:
     """
     Iterate over the impacts of one simulation as column chunks.
 
-    Each chunk is a dict of the :data:`~rimless_ros.core.hybrid.IMPACT_COLUMNS`
+    Each chunk is a dict of the :data:`~rimless_ros.core.simulation.IMPACT_COLUMNS`
     (``step`` as int64, the others float64: s, rad, rad/s) plus ``forward``
     (bool: a forward impact, else a backward one), all of one length
     (1 to ``chunk_size``).  After the iteration, :attr:`status`,
     :attr:`reason`, :attr:`rest_time`, :attr:`flight` and :attr:`count`
-    describe the run exactly as :func:`~rimless_ros.core.hybrid.simulate`'s
+    describe the run exactly as :func:`~rimless_ros.core.simulation.simulate`'s
     result would.  Iterate once.
     """
 
@@ -75,17 +77,11 @@ class ImpactStream:
 
     def __iter__(self) -> Iterator[Dict[str, np.ndarray]]:
         """Yield the impacts as column chunks (see the class docstring)."""
-        sim = self.sim
         singles: List[tuple] = []
-        while self.count < self.steps and not sim.done:
-            room = min(self.chunk_size, self.steps - self.count)
-            batch = sim.advance_batch(room)
-            if batch is None:
-                impact = sim.step()
-                if impact is None:
-                    break
-                singles.append(tuple(getattr(impact, name) for name in IMPACT_COLUMNS)
-                               + (impact.direction == FORWARD,))
+        for run in impact_runs(self.sim, self.steps, self.chunk_size):
+            if isinstance(run, Impact):
+                singles.append(tuple(getattr(run, name) for name in IMPACT_COLUMNS)
+                               + (run.direction == FORWARD,))
                 self.count += 1
                 if len(singles) >= self.chunk_size:
                     yield _chunk_of(singles)
@@ -95,10 +91,10 @@ class ImpactStream:
                 # The one-by-one impacts came first: keep the order.
                 yield _chunk_of(singles)
                 singles = []
-            self.count += int(batch['step'].size)
-            batch['step'] = batch['step'].astype(np.int64)
-            batch['forward'] = np.ones(batch['step'].size, dtype=bool)
-            yield batch
+            self.count += int(run['step'].size)
+            run['step'] = run['step'].astype(np.int64)
+            run['forward'] = np.ones(run['step'].size, dtype=bool)
+            yield run
         if singles:
             yield _chunk_of(singles)
 

@@ -319,7 +319,7 @@ def advance_terrain_batch(sim: object, max_impacts: int) -> Optional[dict]:
     does not end in a forward step, and the simulator enters the next stance
     exactly as :meth:`HybridSimulator.step` would (so the final state agrees
     with a step loop to round-off).  Returns the impact columns (those of
-    :data:`hybrid.IMPACT_COLUMNS` plus ``phi`` and ``phi_next``) or ``None``
+    :data:`simulation.IMPACT_COLUMNS` plus ``phi`` and ``phi_next``) or ``None``
     when no forward step can be batched.
     """
     from rimless_ros.core import hybrid

@@ -2,7 +2,7 @@
 The numbers behind the static paper figures (numpy + rimless_ros.core only, no matplotlib).
 
 Every array comes from :mod:`rimless_ros.core.theory` (closed forms) or
-:func:`rimless_ros.core.hybrid.simulate` (the exact hybrid model).  Each
+:func:`rimless_ros.core.simulation.simulate` (the exact hybrid model).  Each
 figure's data is a dict ``{part: {column: array}}``: a part whose columns
 are 1-D arrays of one length is written as a CSV table, any other part
 (grids) as ``.npz``.  :data:`UNITS` names the unit of every column (the CSV
@@ -32,7 +32,7 @@ import math
 from typing import Dict, Optional, Sequence
 
 import numpy as np
-from rimless_ros.core import hybrid
+from rimless_ros.core import hybrid, simulation
 from rimless_ros.core import theory
 from rimless_ros.core.flows import LINEAR, NONLINEAR
 from rimless_ros.core.params import ParameterError, WheelParams
@@ -153,7 +153,7 @@ def steady_orbit(params: WheelParams, model: str, rate: float = 2000.0) -> Dict[
     """
     _require_gait(params, model)
     v_plus = theory.theta_dot_plus_eq(params, model)
-    result = hybrid.simulate(params, model, 1, theta_dot0=v_plus)
+    result = simulation.simulate(params, model, 1, theta_dot0=v_plus)
     impact = result.impacts[0]
     s = result.sample(rate, t_max=impact.time)
     return {'time': np.append(s['time'], impact.time),
@@ -174,10 +174,10 @@ def phase_plane(params: WheelParams) -> Data:
 
 
 def fast_start(params: WheelParams, model: str, steps: int = STEPS,
-               theta_dot0: Optional[float] = None) -> hybrid.SimulationResult:
+               theta_dot0: Optional[float] = None) -> simulation.SimulationResult:
     """Walk from the impact posture with a high rate (default_theta_dot0, Figs. 4-5)."""
     _require_gait(params, model)
-    result = hybrid.simulate(params, model, steps, theta_dot0=theta_dot0)
+    result = simulation.simulate(params, model, steps, theta_dot0=theta_dot0)
     if result.status != hybrid.WALKING or len(result) < steps:
         raise ParameterError(f'the {model} fast start did not walk {steps} steps: '
                              f'{result.reason}')
@@ -354,7 +354,8 @@ def cobweb(params: WheelParams, steps: int = 12) -> Data:
 
 def _simulated_period(params: WheelParams, model: str) -> float:
     """Duration [s] of one stance started on the limit cycle (exact hybrid model)."""
-    result = hybrid.simulate(params, model, 1, theta_dot0=theory.theta_dot_plus_eq(params, model))
+    result = simulation.simulate(params, model, 1,
+                                 theta_dot0=theory.theta_dot_plus_eq(params, model))
     return float(result.column('period')[0])
 
 
@@ -365,7 +366,7 @@ def t_star_vs_phi(omega: float, alphas: Sequence[float] = T_STAR_ALPHAS,
 
     phi from just above the larger phi_min to the effective range alpha/2 +
     phi = 1 (eq. 3.05).  ``sim_<k>``: one simulated steady stance per model
-    at a few phi where both walk (hybrid.simulate), markers on the lines.
+    at a few phi where both walk (simulation.simulate), markers on the lines.
     """
     out: Data = {}
     for k, alpha in enumerate(alphas):
@@ -410,7 +411,7 @@ def eigenvalue_estimate(params: WheelParams, model: str,
     i.e. cos^2(alpha) (eq. 4.13) up to a relative O(perturbation).
     """
     v_plus = theory.theta_dot_plus_eq(params, model)
-    result = hybrid.simulate(params, model, 2, theta_dot0=v_plus * (1.0 + perturbation))
+    result = simulation.simulate(params, model, 2, theta_dot0=v_plus * (1.0 + perturbation))
     err = result.column('theta_dot_minus') - theory.theta_dot_minus_eq(params, model)
     return float(err[1] / err[0])
 

@@ -10,7 +10,7 @@ display is needed.
 
 Colours mean the same in every figure (:data:`figure_style.PALETTE`): blue = nonlinear
 model (eq. 4.01), red = linearized model (eq. 4.015); theory / closed forms
-are lines, simulation results (:func:`rimless_ros.core.hybrid.simulate`)
+are lines, simulation results (:func:`rimless_ros.core.simulation.simulate`)
 are open markers.  Wherever both periods appear, the linear one is labelled
 "linear T* (eq. 6.01)" and the other "nonlinear exact period".
 """

@@ -39,7 +39,7 @@ the maps) the tab shows the matplotlib figure of
 beside the data drawn as Rerun entities (2D views with drawn axes, ticks
 and labels, :class:`rimless_ros.visualization.plot2d.Plot2D`; the 3D
 surface of Fig. 6).  Trajectories come
-from the exact hybrid model (:func:`rimless_ros.core.hybrid.simulate` and
+from the exact hybrid model (:func:`rimless_ros.core.simulation.simulate` and
 ``SimulationResult.sample``); maps from the vectorized
 :func:`rimless_ros.core.theory.sweep`.  ``--png DIR`` writes one screenshot per
 figure (and ``all.png``) with the bundled viewer in headless mode, run under
@@ -56,7 +56,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rimless_ros.core import hybrid
+from rimless_ros.core import simulation
 from rimless_ros.core import theory
 from rimless_ros.core.params import ParameterError, WheelParams
 from rimless_ros.visualization.plot2d import colormap, nice_ticks, Plot2D
@@ -116,7 +116,7 @@ def steady_orbit(params: WheelParams, model: str, rate: float = 2000.0) -> Dict[
     if v_plus is None:
         raise ParameterError(f'the {model} model has no steady gait at alpha = '
                              f'{params.alpha:.6g} rad, phi = {params.phi:.6g} rad')
-    result = hybrid.simulate(params, model, 1, theta_dot0=v_plus)
+    result = simulation.simulate(params, model, 1, theta_dot0=v_plus)
     samples = result.sample(rate, t_max=result.impacts[0].time)
     impact = result.impacts[0]
     theta = np.append(samples['theta'], impact.theta_minus)
@@ -135,7 +135,7 @@ def fast_start(params: WheelParams, model: str, steps: int, rate: float = 500.0)
     (SimulationResult), ``samples`` (time, theta, theta_dot, stance),
     ``error_minus``/``error_plus`` (Delta theta_dot^-/+ per step).
     """
-    result = hybrid.simulate(params, model, steps)
+    result = simulation.simulate(params, model, steps)
     samples = result.sample(rate, t_max=result.impacts[-1].time if result.impacts else None)
     v_minus = theory.theta_dot_minus_eq(params, model)
     v_plus = theory.theta_dot_plus_eq(params, model)
