@@ -85,20 +85,62 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', action='store_true', help='print the segments as JSON')
 
 
+OPTION_OF = {'alpha': '--alpha', 'phi': '--phi', 'real_time_factor': '--real-time-factor',
+             'max_steps': '--steps', 'model': '--model', 'theta_dot0': '--alpha/--phi'}
+"""Simulator parameter -> the demo option that sets it (for the error message)."""
+
+
 def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
-    """Check every parameter set up front (one-line errors, nothing started)."""
-    WheelParams(alpha=args.alpha, phi=args.phi)
-    if args.real_time_factor < 0.0:
+    """
+    Check every argument up front: one-line errors (exit 2), nothing started.
+
+    The simulator's start-up values go through the node's own validation
+    (:func:`rimless_ros.ros.parameters.validate`: the ranges of its ParamSpec
+    table), each --change through it too, and --rrd through
+    :func:`rimless_ros.visualization.rerun_io.check_rrd_path` (what the
+    analyzer would refuse only after both nodes started).
+    """
+    from rimless_ros.ros import parameters as ros_params
+    values = {spec.name: spec.default for spec in ros_params.SIMULATOR_PARAMETERS}
+    values.update(_sim_params(args, int(args.steps)))
+    if not math.isfinite(args.real_time_factor) or args.real_time_factor < 0.0:
         raise UsageError(f'--real-time-factor must be >= 0, got {args.real_time_factor!r}')
+    try:
+        values['theta_dot0'] = ros_params.startup_theta_dot0(values)
+        ros_params.validate(values)
+    except ParameterError as exc:
+        option = next((opt for name, opt in OPTION_OF.items() if str(exc).startswith(name)),
+                      'demo')
+        raise UsageError(f'{option}: {exc}') from None
+    seen: Dict[int, str] = {}
     changes = []
     for step, alpha, phi in sorted(args.change):
+        text = f'{step}:{alpha!r}:{phi!r}'
+        if step in seen:
+            raise UsageError(f'--change {text}: step {step} is given twice (also '
+                             f'{seen[step]}); one change per step')
+        seen[step] = text
         if step >= args.steps:
             raise UsageError(f'--change step {step} must be < --steps ({args.steps})')
         try:
             changes.append((step, WheelParams(alpha=alpha, phi=phi)))
+            ros_params.validate(dict(values, alpha=alpha, phi=phi))
         except ParameterError as exc:
-            raise ParameterError(f'--change {step}:{alpha}:{phi}: {exc}') from None
+            raise ParameterError(f'--change {text}: {exc}') from None
+    if args.rrd is not None:
+        from rimless_ros.visualization.rerun_io import check_rrd_path, RecordingPathError
+        try:
+            check_rrd_path(args.rrd)
+        except RecordingPathError as exc:
+            raise UsageError(f'--rrd: {exc}') from None
     return changes
+
+
+def _sim_params(args: argparse.Namespace, max_steps: int) -> Dict[str, object]:
+    """Return the simulator's start-up parameters (paused until the analyzer is there)."""
+    return {'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
+            'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
+            'start_paused': True}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -168,10 +210,7 @@ def _hold_step(args: argparse.Namespace, changes: Sequence[Tuple[int, WheelParam
 
 
 def _start_children(args: argparse.Namespace, max_steps: int) -> List[Child]:
-    sim_params: Dict[str, object] = {
-        'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
-        'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
-        'start_paused': True}
+    sim_params = _sim_params(args, max_steps)
     ana_params: Dict[str, object] = {'use_sim_time': True}
     if args.rrd:
         ana_params.update({'rerun': 'file', 'rerun_path': args.rrd})
@@ -188,11 +227,30 @@ def _start_children(args: argparse.Namespace, max_steps: int) -> List[Child]:
 
 
 def _check_children(children: Sequence[Child]) -> None:
+    """Raise :class:`DemoError` naming the first child that exited, with its status."""
     for child in children:
         code = child.poll()
         if code is not None:
-            tail = child.stderr_tail() or 'no output'
-            raise DemoError(f'{child.name} exited with status {code}: {tail}')
+            raise DemoError(exit_reason(child.name, code, child.stderr_tail()))
+
+
+def exit_reason(name: str, code: int, tail: str = '') -> str:
+    """
+    Return why node ``name`` ended: its exit status (or signal), one line.
+
+    The last stderr line ``tail`` is added for an exit status >= 0 (a node
+    that failed says why there; one killed by a signal said nothing about it).
+    """
+    if code < 0:
+        try:
+            how = f'was killed by {signal.Signals(-code).name} (exit status {code})'
+        except ValueError:
+            how = f'was killed by signal {-code} (exit status {code})'
+    else:
+        how = f'exited with status {code}'
+    if code < 0 or not tail:
+        return f'{name} {how}; the demo stops'
+    return f'{name} {how}; the demo stops; its last output: {tail}'
 
 
 def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],

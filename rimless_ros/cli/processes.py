@@ -6,22 +6,78 @@ The children get the loopback-only DDS environment
 discovers other hosts, and no other host reaches the children) and write their output to temporary
 files, so a full pipe can never block them.  :meth:`Child.stop` sends
 SIGINT, waits, then escalates to SIGTERM and SIGKILL: nothing is left behind.
+
+A child never outlives its parent, even a SIGKILLed one: on Linux its
+pre-exec hook (:func:`child_preexec`) asks the kernel for a parent-death
+signal (``prctl(PR_SET_PDEATHSIG)``, SIGTERM by default: the nodes then shut
+down cleanly).  The kernel sends it when the *thread* that forked the child
+ends, so a :class:`Child` started from another thread than the main thread
+gets none (it would die with that thread).  The hook also restores SIGINT to
+its default action: a parent started as a background job of a
+non-interactive shell (or with nohup) has SIGINT ignored, and its children
+would inherit that and never stop on SIGINT.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from rimless_ros.ros import dds_profile
 
 STOP_TIMEOUT = 10.0
 """Seconds a child gets to exit after SIGINT (and again after SIGTERM)."""
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal the calling process gets when its parent (thread) dies."""
+
+
+def _load_libc(name: str, argtypes: Sequence[Any], restype: Any) -> Optional[Callable[..., Any]]:
+    """Return libc function ``name`` (resolved once, in the parent), or None off Linux."""
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        func = getattr(ctypes.CDLL(None, use_errno=True), name)
+    except (OSError, AttributeError):
+        return None
+    func.argtypes = list(argtypes)
+    func.restype = restype
+    return func
+
+
+_PRCTL = _load_libc('prctl', [ctypes.c_int] + [ctypes.c_ulong] * 4, ctypes.c_int)
+_SIGNAL = _load_libc('signal', [ctypes.c_int, ctypes.c_void_p], ctypes.c_void_p)
+PDEATHSIG_SUPPORTED = _PRCTL is not None
+"""Whether children get a parent-death signal here (Linux with a libc prctl)."""
+
+
+def child_preexec(death_signal: Optional[int], parent_pid: int) -> Callable[[], None]:
+    """
+    Return the pre-exec hook of a child: default SIGINT, parent-death signal.
+
+    ``death_signal`` None: no parent-death signal.  The hook runs in the
+    forked child before exec; prctl was resolved in the parent (no dlopen
+    after fork).  If the parent died between fork and prctl (the child was
+    already re-parented), the child sends itself the signal at once.
+    """
+    def preexec() -> None:
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_DFL)
+        except ValueError:  # forked from another thread than the main thread
+            if _SIGNAL is not None:
+                _SIGNAL(int(signal.SIGINT), 0)  # 0 = SIG_DFL
+        if death_signal is not None and _PRCTL is not None:
+            _PRCTL(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
+            if os.getppid() != parent_pid:
+                os.kill(os.getpid(), death_signal)
+    return preexec
 
 
 def node_command(executable: str, module: str) -> List[str]:
@@ -61,17 +117,28 @@ def ros_param_args(params: Dict[str, object]) -> List[str]:
 
 
 class Child:
-    """One child process with its output in temporary files."""
+    """
+    One child process with its output in temporary files.
+
+    It gets SIGINT at its default action and, on Linux when started from the
+    main thread, ``death_signal`` when this process dies (see the module doc).
+    """
 
     def __init__(self, name: str, command: Sequence[str],
-                 env: Optional[Dict[str, str]] = None) -> None:
+                 env: Optional[Dict[str, str]] = None,
+                 death_signal: Optional[int] = signal.SIGTERM) -> None:
         """Start ``command``; ``name`` is used in messages."""
         self.name = name
         self.command = list(command)
+        if threading.current_thread() is not threading.main_thread():
+            # PR_SET_PDEATHSIG fires when the forking *thread* ends: not wanted.
+            death_signal = None
+        self.death_signal = death_signal if PDEATHSIG_SUPPORTED else None
         self._out = tempfile.TemporaryFile()
         self._err = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(self.command, env=child_env(env), stdin=subprocess.DEVNULL,
-                                     stdout=self._out, stderr=self._err)
+                                     stdout=self._out, stderr=self._err,
+                                     preexec_fn=child_preexec(self.death_signal, os.getpid()))
         self.pid = self.proc.pid
 
     def poll(self) -> Optional[int]:

@@ -70,6 +70,7 @@ from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
 from rimless_ros.ros.parameters import ParamSpec
+from rimless_ros.ros.shutdown import run_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -492,31 +493,41 @@ SIM_TIME_DEFAULT = ('--ros-args', '-p', 'use_sim_time:=true', '--')
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the analyzer node until SIGINT/SIGTERM; return the exit status (0, or 2)."""
+    """
+    Run the analyzer node until SIGINT/SIGTERM; return the exit status (0, or 2).
+
+    The shutdown path ignores further stop signals (:mod:`rimless_ros.ros.shutdown`):
+    a terminal's Ctrl-C under ``ros2 launch`` delivers SIGINT twice.
+    """
     argv = list(sys.argv if args is None else args)
     rclpy.init(args=argv[:1] + list(SIM_TIME_DEFAULT) + argv[1:])
-    node = None
-    status = 0
-    try:
-        node = AnalyzerNode()
-        rclpy.spin(node)
-    except StartupError as exc:
-        print(f'rimless_analyzer: {exc}', file=sys.stderr)
-        status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: B902
-        # A signal shuts the context down asynchronously; a callback publishing
-        # at that moment fails ("context is invalid").  That is the requested
-        # shutdown, not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    nodes: List[AnalyzerNode] = []
+
+    def body() -> int:
+        try:
+            nodes.append(AnalyzerNode())
+            rclpy.spin(nodes[0])
+        except StartupError as exc:
+            print(f'rimless_analyzer: {exc}', file=sys.stderr)
+            return 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception:  # noqa: B902
+            # A signal shuts the context down asynchronously; a callback publishing
+            # at that moment fails ("context is invalid").  That is the requested
+            # shutdown, not an error.
+            if rclpy.ok():
+                raise
+        return 0
+
+    def cleanup() -> None:
+        for node in nodes:
+            try:
+                node.close()
+            finally:
+                node.destroy_node()
+
+    return run_node(body, cleanup, rclpy.try_shutdown)
 
 
 if __name__ == '__main__':

@@ -46,6 +46,7 @@ from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 from rimless_ros.ros.sample_schedule import SampleSchedule
+from rimless_ros.ros.shutdown import run_node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -338,29 +339,37 @@ class SimulatorNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Entry point of ``rimless_simulator``: spin until SIGINT/SIGTERM (exit 0); 2 = bad -p."""
+    """
+    Entry point of ``rimless_simulator``: spin until SIGINT/SIGTERM (exit 0); 2 = bad -p.
+
+    The shutdown path ignores further stop signals (:mod:`rimless_ros.ros.shutdown`):
+    a terminal's Ctrl-C under ``ros2 launch`` delivers SIGINT twice.
+    """
     rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = SimulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        sys.stderr.write(f'rimless_simulator: error: {" ".join(str(exc).split())}\n')
-        status = 2
-    except Exception:  # noqa: B902
-        # A signal shuts the context down asynchronously; a callback running
-        # at that moment fails to publish ("context is invalid").  That is the
-        # requested shutdown, not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
+    nodes: List[SimulatorNode] = []
+
+    def body() -> int:
+        try:
+            nodes.append(SimulatorNode())
+            rclpy.spin(nodes[0])
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except ParameterError as exc:
+            sys.stderr.write(f'rimless_simulator: error: {" ".join(str(exc).split())}\n')
+            return 2
+        except Exception:  # noqa: B902
+            # A signal shuts the context down asynchronously; a callback running
+            # at that moment fails to publish ("context is invalid").  That is the
+            # requested shutdown, not an error.
+            if rclpy.ok():
+                raise
+        return 0
+
+    def cleanup() -> None:
+        for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+
+    return run_node(body, cleanup, rclpy.try_shutdown)
 
 
 if __name__ == '__main__':
