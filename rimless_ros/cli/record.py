@@ -6,6 +6,8 @@ the serialized CDR bytes go straight into a :class:`rimless_ros.cli.bag_io.BagWr
 (rosbag2 directory, ``metadata.yaml`` + ``BAG.mcap``), stamped with the receive
 time, with the message definitions and the publishers' offered QoS profiles.
 Every stop (limit reached, SIGINT, SIGTERM) finalizes the bag and exits 0.
+With ``--resume`` it resumes a simulator started paused once it is subscribed
+(:mod:`rimless_ros.cli.record_start`): the bag then starts at t = 0.
 """
 
 from __future__ import annotations
@@ -21,6 +23,11 @@ from rimless_ros.cli.args import finite_float, positive_int, UsageError, warn
 from rimless_ros.cli.bag_io import BagError, BagWriter, TOPIC_SPECS
 from rimless_ros.cli.progress import progress_bar
 from rimless_ros.ros import topics
+
+
+DRAIN_TIMEOUT = 2.0
+"""[s] After the --steps-th impact, how long to wait for the /joint_states samples of its
+stance at most (they travel on their own topic and may arrive after the impact)."""
 
 
 def _topic_name(text: str) -> str:
@@ -42,6 +49,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--topics', nargs='+', type=_topic_name, default=None, metavar='T',
                         help='topics to record (default: the simulator topics '
                              f'{", ".join(TOPIC_SPECS)} and {topics.ANALYSIS_PREFIX}*)')
+    parser.add_argument('--resume', nargs='?', const='/simulator', default=None,
+                        metavar='NODE',
+                        help='resume the simulator NODE (/simulator), started with '
+                             '-p start_paused:=true, once every recorded topic is '
+                             'subscribed: the bag starts at t = 0 (docs/bags.md)')
+    parser.add_argument('--wait-node', action='append', default=[], metavar='NODE',
+                        help='with --resume: also wait for NODE (e.g. /analyzer) to be '
+                             'subscribed to /joint_states and its topics to be recorded '
+                             '(repeatable)')
     parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
 
 
@@ -54,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
     """``rimless record``: record the rimless topics to a rosbag2 MCAP bag."""
     if args.duration is not None and not args.duration > 0.0:
         raise UsageError(f'--duration must be in (0, inf) s, got {args.duration!r}')
+    if args.wait_node and args.resume is None:
+        raise UsageError('--wait-node needs --resume (it delays the resume of the simulator)')
+    for name in ([args.resume] if args.resume is not None else []) + list(args.wait_node):
+        if not name.startswith('/') or name.endswith('/') or any(c.isspace() for c in name):
+            raise UsageError(f'expected a fully qualified node name such as /simulator, '
+                             f'got {name!r}')
     out = Path(args.out)
     if out.exists() or out.is_symlink():
         raise BagError(f'{args.out!r} exists already; not overwriting (choose another --out)')
@@ -80,9 +102,17 @@ def run(args: argparse.Namespace) -> int:
         rclpy.init(args=None)
         node = RecorderNode(bag, args.topics, args.steps,
                             warn=lambda text: warn('record', text))
+        handshake = None
+        if args.resume is not None:
+            from rimless_ros.cli.record_start import ResumeWhenSubscribed
+            handshake = ResumeWhenSubscribed(
+                node, node.wanted, args.resume, args.wait_node,
+                say=lambda text: None if args.quiet else sys.stderr.write(
+                    f'\nrimless record: {text}\n'))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         start = time.monotonic()
+        drain_since = None
         while rclpy.ok():
             try:
                 executor.spin_once(timeout_sec=0.1)
@@ -93,11 +123,18 @@ def run(args: argparse.Namespace) -> int:
                 if rclpy.ok():
                     raise
                 break
+            if handshake is not None:
+                handshake.poll()
             bag.flush_chunk()
             if bag.counts:
                 bar.set_postfix_str(_counts_text(bag.counts), refresh=False)
                 bar.update(sum(bag.counts.values()) - bar.n)
-            if node.done:
+            if node.draining and drain_since is None:
+                drain_since = time.monotonic()
+            if node.done or (drain_since is not None
+                             and time.monotonic() - drain_since >= DRAIN_TIMEOUT):
+                # The samples up to the last impact are in (or none came for
+                # DRAIN_TIMEOUT s: a simulator held at that impact sends no more).
                 reason = f'{node.impacts} impacts recorded'
                 break
             if args.duration is not None and time.monotonic() - start >= args.duration:

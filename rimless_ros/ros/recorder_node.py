@@ -102,6 +102,8 @@ class RecorderNode(Node):
         self.steps = steps
         self.impacts = 0
         self.done = False
+        self.draining = False
+        self.last_impact_time: Optional[float] = None
         self._warn_text = warn
         self._recorded: Dict[str, Any] = {}
         self._warned: Set[str] = set()
@@ -173,11 +175,54 @@ class RecorderNode(Node):
             cls, topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True)
 
     def on_message(self, topic: str, data: bytes) -> None:
-        """Write one serialized message with its receive time."""
+        """
+        Write one serialized message with its receive time.
+
+        After the ``steps``-th impact (sim time t_N), later impacts are
+        dropped but ``/joint_states`` is still written until a sample stamped
+        t >= t_N arrives (:attr:`done`): reliable topics are delivered
+        independently, so samples of the last stance may arrive after its
+        impact.  :attr:`draining` tells that the limit is reached.
+        """
         if self.done:
             return
-        self.bag.write(topic, data)
         if topic == topics.IMPACT.name:
+            if self.draining:
+                return
+            self.bag.write(topic, data)
             self.impacts += 1
             if self.steps is not None and self.impacts >= self.steps:
+                self.last_impact_time = _impact_time(data)
+                self.draining = True
+                self.done = (self.last_impact_time is None
+                             or topics.JOINT_STATES.name not in self._recorded)
+            return
+        self.bag.write(topic, data)
+        if self.draining and topic == topics.JOINT_STATES.name:
+            stamp = _joint_state_time(data)
+            if stamp is None or stamp >= self.last_impact_time:
                 self.done = True
+
+
+def _impact_time(data: bytes) -> Optional[float]:
+    """Return the sim time [s] of a serialized /rimless/impact message (None: malformed)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from rimless_ros.ros import wire
+    try:
+        return float(wire.parse_impact(deserialize_message(data, JointState)).impact.time)
+    except Exception:  # noqa: B902 - a foreign message: no time, stop at once
+        return None
+
+
+def _joint_state_time(data: bytes) -> Optional[float]:
+    """Return the header stamp [s] of a serialized /joint_states message (None: malformed)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from rimless_ros.ros import wire
+    try:
+        return wire.stamp_to_seconds(deserialize_message(data, JointState).header.stamp)
+    except Exception:  # noqa: B902
+        return None
