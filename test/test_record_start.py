@@ -5,8 +5,10 @@ The simulator starts paused (``start_paused``), the recorder resumes it once its
 subscriptions are matched (rimless_ros/cli/record_start.py, docs/bags.md).  The
 bag's first ``/joint_states`` sample is then stamped t = 0, every grid sample
 k / publish_rate up to the last recorded impact is there (no gap), and the impacts
-are 1..N.  Runs at real_time_factor 0 (as fast as possible): the case where a late
-subscription would lose the most.
+are 1..N.  Runs at real_time_factor 5: fast enough that a late subscription would
+lose the first stance or two (~0.3 s of sim time each), slow enough that the Python
+recorder keeps up with the 500 samples/s (at real_time_factor 0 the simulator's bursts
+can outrun it on a loaded machine: a throughput limit, not a start-up one).
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ TIMEOUT = 90.0
 RATE = 100.0
 """publish_rate [Hz of sim time] of the simulator (its default)."""
 STEPS = 12
+RTF = 5.0
+"""real_time_factor of the simulator (sim s per wall s)."""
 
 
 def _read(bag: Path) -> Tuple[List[float], List[Tuple[int, float]], Dict[str, int]]:
@@ -70,7 +74,7 @@ def test_record_started_with_the_simulator_misses_nothing(ros_processes, tmp_pat
     """Simulator (start_paused) and recorder started together: t = 0 first, no gap."""
     bag = tmp_path / 'start'
     sim = ros_processes.node('rimless_simulator', {'start_paused': True,
-                                                   'real_time_factor': 0.0})
+                                                   'real_time_factor': RTF})
     rec = _record(ros_processes, bag)
     assert rec.wait(TIMEOUT) == 0, rec.output() + sim.output()
     assert 'resumed /simulator at t = 0.0 s' in rec.stderr, rec.stderr
@@ -82,7 +86,7 @@ def test_record_started_before_the_nodes_waits_for_the_analyzer(ros_processes, t
     bag = tmp_path / 'before'
     rec = _record(ros_processes, bag, '--wait-node', '/analyzer')
     wait_until(lambda: 'recording to' in rec.stderr, TIMEOUT, 'the recorder to start')
-    ros_processes.node('rimless_simulator', {'start_paused': True, 'real_time_factor': 0.0})
+    ros_processes.node('rimless_simulator', {'start_paused': True, 'real_time_factor': RTF})
     ros_processes.node('rimless_analyzer', {'use_sim_time': True})
     assert rec.wait(TIMEOUT) == 0, rec.output()
     _assert_complete(bag, STEPS)

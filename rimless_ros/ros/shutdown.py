@@ -39,6 +39,7 @@ def run_node(body: Callable[[], int], cleanup: Callable[[], None],
     traceback.  Other exceptions propagate after the cleanup.
     """
     status: Optional[int] = 0
+    shut = []
     try:
         try:
             status = body()
@@ -48,8 +49,10 @@ def run_node(body: Callable[[], int], cleanup: Callable[[], None],
                 cleanup()
             finally:
                 shutdown()
+                shut.append(True)
     except KeyboardInterrupt:
         ignore_stop_signals()
-        shutdown()
+        if not shut:
+            shutdown()
         status = 0
     return int(status or 0)
