@@ -2,7 +2,9 @@
 
 import json
 import math
+import os
 import signal
+import time
 
 import pytest
 from ros_helpers import children_of, executable_command, NodeProcess, pid_alive, TestNode
@@ -147,3 +149,89 @@ def test_demo_below_phi_min_ends_at_rest():
     assert 0 < last < 50
     # The analyzer has no theory to compare with: no gait exists there.
     assert all(s['theta_dot_minus_eq'] is None for s in data['segments'])
+
+
+# --------------------------------------------------------------------------
+# adversarial command lines: refused before any process starts (exit 2, one line)
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize('args, needle', [
+    (['--rrd', '/nonexistent-dir/run.rrd'], 'does not exist'),
+    (['--rrd', 'run.txt'], 'must end in .rrd'),
+    (['--rrd', '/'], '.rrd'),
+    (['--real-time-factor', '1e300'], '--real-time-factor'),
+    (['--real-time-factor', '-1'], '--real-time-factor'),
+    (['--real-time-factor', 'inf'], 'finite'),
+    (['--steps', '0'], '--steps'),
+    (['--steps', '1' + '0' * 20], '--steps'),
+    (['--alpha', '1.5707963267948966'], 'alpha'),
+    (['--phi', '1.4'], 'phi'),
+    (['--model', 'cubic'], 'model'),
+    (['--change', '5:0.4:0.1', '--change', '5:0.3:0.1'], 'given twice'),
+    (['--change', '5:0.4'], 'STEP:ALPHA:PHI'),
+    (['--change', '0:0.4:0.1'], 'STEP >= 1'),
+    (['--change', '5:nan:0.1'], 'finite'),
+    (['--change', '5:1.5:1.0'], '--change 5:1.5:1.0'),
+    (['--change', '50:0.4:0.1'], 'must be < --steps'),
+])
+def test_demo_refuses_bad_arguments_before_starting(args, needle):
+    """Every bad argument: exit 2, one line naming it, no node started, no file written."""
+    with NodeProcess(executable_command('rimless') + ['demo'] + args) as proc:
+        kids = set()
+        while proc.poll() is None:
+            kids |= set(_descendants(proc.pid))
+            time.sleep(0.01)
+        code = proc.wait(TIMEOUT)
+    assert code == 2, proc.output()
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert not kids, f'processes started before the arguments were checked: {kids}'
+
+
+def test_demo_sigkill_leaves_no_orphan():
+    """SIGKILL of the demo (no chance to clean up): both nodes die with it (PDEATHSIG)."""
+    from ros_helpers import wait_until
+    with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
+        kids = _children_once_running(proc, t)
+        proc.proc.send_signal(signal.SIGKILL)
+        proc.wait(TIMEOUT)
+        wait_until(lambda: not [k for k in kids if pid_alive(k)], 30.0,
+                   'the orphaned nodes to exit')
+
+
+@pytest.mark.parametrize('node, sig', [('rimless_simulator', signal.SIGKILL),
+                                       ('rimless_analyzer', signal.SIGKILL),
+                                       ('rimless_analyzer', signal.SIGTERM)])
+def test_demo_stops_when_a_node_dies(node, sig):
+    """A node killed mid-run: the demo ends with exit 1, one line naming it and its status."""
+    with _demo('--steps', '100000', '--real-time-factor', '1') as proc, TestNode() as t:
+        kids = _children_once_running(proc, t)
+        victim = next(k for k in kids if node in _cmdline(k))
+        os.kill(victim, sig)
+        code = proc.wait(TIMEOUT)
+    assert code == 1, proc.output()
+    errors = [line for line in proc.stderr.splitlines() if 'error' in line]
+    assert len(errors) == 1, proc.stderr
+    status = f'killed by {signal.Signals(sig).name}' if sig == signal.SIGKILL else 'status 0'
+    assert node in errors[0] and status in errors[0], errors
+    assert 'Traceback' not in proc.stderr
+    assert not [k for k in kids if pid_alive(k)]
+
+
+def _cmdline(pid):
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as f:
+            return f.read().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def test_exit_reason_is_one_line():
+    """The reason names the node and its status, or the signal that killed it."""
+    from rimless_ros.cli.demo import exit_reason
+    assert exit_reason('rimless_analyzer', -9, 'x') == (
+        'rimless_analyzer was killed by SIGKILL (exit status -9); the demo stops')
+    assert exit_reason('rimless_simulator', 2, 'error: alpha') == (
+        'rimless_simulator exited with status 2; the demo stops; its last output: '
+        'error: alpha')
+    assert 'signal 99' in exit_reason('n', -99)

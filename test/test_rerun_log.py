@@ -433,6 +433,20 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+def _default_sigint():
+    """Child pre-exec: SIGINT at its default action (a background job inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _kill_group(proc):
+    """SIGKILL the whole process group of ``proc`` (it was started in a new session)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+
+
 @pytest.mark.parametrize('sig, mode', [(signal.SIGINT, 'atexit'), (signal.SIGTERM, 'atexit'),
                                        (signal.SIGTERM, 'finally'),
                                        (signal.SIGINT, 'finally')])
@@ -441,7 +455,8 @@ def test_signal_leaves_a_verified_file(tmp_path, sig, mode):
     script.write_text(SCRIPT)
     path = tmp_path / 'signal.rrd'
     proc = subprocess.Popen([sys.executable, str(script), mode, str(path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 60.0)
         assert ready and proc.stdout.readline().strip() == 'ready'
@@ -487,9 +502,13 @@ def test_grpc_mode_streams_to_a_local_server(tmp_path):
     port = _free_port()
     saved = tmp_path / 'served.rrd'
     # A gRPC proxy without viewer that saves what it receives; bound to loopback.
+    # `python -m rerun` starts the rerun binary as a child of its own: the server runs
+    # in a session of its own, and the whole group is killed in `finally` (killing the
+    # wrapper alone would leave the binary running when the test fails).
     server = subprocess.Popen([sys.executable, '-m', 'rerun', '--serve-grpc', '--bind',
                                '127.0.0.1', '--port', str(port), '--save', str(saved)],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              start_new_session=True, preexec_fn=_default_sigint)
     try:
         # Unbuffered reads of the log until the server says it listens.
         out = b''
@@ -505,12 +524,10 @@ def test_grpc_mode_streams_to_a_local_server(tmp_path):
         logger = RerunLogger('grpc', f'rerun+http://127.0.0.1:{port}/proxy')
         samples = feed(logger, result)
         assert logger.closed
-        server.send_signal(signal.SIGINT)
+        os.killpg(server.pid, signal.SIGINT)  # the wrapper and the binary: Ctrl-C
         server.wait(timeout=30)
     finally:
-        if server.poll() is None:
-            server.kill()
-            server.wait()
+        _kill_group(server)
     rrd = read_rrd(str(saved))
     _, theta = rrd.scalars('/plots/angle/theta')
     np.testing.assert_allclose(theta, samples['theta'], rtol=0, atol=1e-15)
