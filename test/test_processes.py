@@ -6,10 +6,12 @@ The process helpers of the tests are the package's (rimless_ros.cli.processes), 
 The children here are plain Python processes, so no ROS is involved.
 """
 
+import os
 import signal
 import sys
 import time
 
+import pytest
 from rimless_ros.cli import processes
 import ros_helpers
 
@@ -57,3 +59,75 @@ def test_ros_processes_fixture_stops_everything(ros_processes):
 def test_rimless_cli_fixture_runs_the_command(rimless_cli):
     proc = rimless_cli('theory', '--alpha', 0.5, '--phi', 0.1, '--json')
     assert proc.returncode == 0 and proc.stdout.startswith('{'), proc.stderr
+
+
+# --------------------------------------------------------------------------
+# process lifetime: parent-death signal, inherited SIGINT disposition
+# --------------------------------------------------------------------------
+
+PARENT = ('import signal, sys, threading\n'
+          'from rimless_ros.cli.processes import Child\n'
+          'if sys.argv[1] == "ignore":\n'
+          '    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a background job\n'
+          'def start():\n'
+          '    c = Child("kid", [sys.executable, "-c", sys.argv[2]])\n'
+          '    print(c.pid, c.death_signal, flush=True)\n'
+          'if sys.argv[1] == "thread":\n'
+          '    t = threading.Thread(target=start); t.start(); t.join()\n'
+          'else:\n'
+          '    start()\n'
+          'signal.pause() if sys.argv[1] != "thread" else __import__("time").sleep(60)\n')
+SLEEPER = 'import time; time.sleep(120)'
+
+
+def _parent(mode, child_code):
+    parent = ros_helpers.NodeProcess([sys.executable, '-c', PARENT, mode, child_code])
+    _wait_for_output(parent, '\n')
+    pid, death = parent.stdout.split()[:2]
+    return parent, int(pid), death
+
+
+@pytest.mark.skipif(not processes.PDEATHSIG_SUPPORTED, reason='PR_SET_PDEATHSIG is Linux only')
+def test_child_dies_with_a_sigkilled_parent():
+    """SIGKILL of the parent (no cleanup runs): the kernel sends the child SIGTERM."""
+    parent, kid, death = _parent('main', SLEEPER)
+    try:
+        assert death == str(int(signal.SIGTERM))
+        assert ros_helpers.pid_alive(kid)
+        parent.proc.kill()
+        parent.proc.wait()
+        ros_helpers.wait_until(lambda: not ros_helpers.pid_alive(kid), 30.0,
+                               'the orphan to receive its parent-death signal')
+    finally:
+        _kill(kid)
+        parent.close()
+
+
+def test_child_of_a_thread_gets_no_death_signal():
+    """Started from a worker thread (PDEATHSIG would fire when it ends): none is set."""
+    parent, kid, death = _parent('thread', SLEEPER)
+    try:
+        assert death == 'None'
+        assert ros_helpers.pid_alive(kid)  # the thread ended, the child lives on
+    finally:
+        _kill(kid)
+        parent.close()
+
+
+def test_child_gets_default_sigint_from_an_ignoring_parent():
+    """The parent ignores SIGINT (a background job): SIGINT still ends its child."""
+    parent, kid, _ = _parent('ignore', SLEEPER)
+    try:
+        os.kill(kid, signal.SIGINT)
+        ros_helpers.wait_until(lambda: not ros_helpers.pid_alive(kid), 30.0,
+                               'SIGINT to end the child')
+    finally:
+        _kill(kid)
+        parent.close()
+
+
+def _kill(pid):
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
