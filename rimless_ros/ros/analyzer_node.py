@@ -505,8 +505,13 @@ def main(args: Optional[List[str]] = None) -> int:
 
     def body() -> int:
         try:
+            # The executor before the node: rclpy.spin() would build one lazily, and
+            # a signal that shuts the context down in between makes that constructor
+            # fail (Jazzy then prints an 'Exception ignored in Executor.__del__').
+            executor = SingleThreadedExecutor()
             nodes.append(AnalyzerNode())
-            rclpy.spin(nodes[0])
+            executor.add_node(nodes[0])
+            executor.spin()
         except StartupError as exc:
             print(f'rimless_analyzer: {exc}', file=sys.stderr)
             return 2

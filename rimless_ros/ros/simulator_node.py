@@ -37,7 +37,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rimless_ros.core.hybrid import HybridSimulator
@@ -350,8 +350,13 @@ def main(args: Optional[List[str]] = None) -> int:
 
     def body() -> int:
         try:
+            # The executor before the node: rclpy.spin() would build one lazily, and
+            # a signal that shuts the context down in between makes that constructor
+            # fail (Jazzy then prints an 'Exception ignored in Executor.__del__').
+            executor = SingleThreadedExecutor()
             nodes.append(SimulatorNode())
-            rclpy.spin(nodes[0])
+            executor.add_node(nodes[0])
+            executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except ParameterError as exc:
