@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+import re
 from typing import Dict, List, Tuple
 
 import pytest
@@ -117,3 +118,27 @@ def test_record_bad_handshake_arguments(rimless_cli, tmp_path, args, needle):
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr, proc.stderr
     assert not (tmp_path / 'bag').exists()
+
+
+@pytest.mark.parametrize('delay', [0.0, 0.05])
+def test_record_second_sigint_still_finalizes(ros_processes, tmp_path, delay):
+    """Ctrl-C twice (the second during the finalization): exit 0, a complete bag."""
+    import os
+    import signal
+    import time
+    bag = tmp_path / 'twice'
+    ros_processes.node('rimless_simulator', {'real_time_factor': 10.0})
+    rec = ros_processes.command(['rimless', 'record', '--out', str(bag)])
+    wait_until(lambda: re.search(r'/rimless/impact [1-9]', rec.stderr), TIMEOUT,
+               'impacts recorded')
+    os.kill(rec.pid, signal.SIGINT)
+    time.sleep(delay)  # the point of the test: where the second signal lands
+    try:
+        os.kill(rec.pid, signal.SIGINT)
+    except ProcessLookupError:
+        pass
+    assert rec.wait(TIMEOUT) == 0, rec.output()
+    assert 'Traceback' not in rec.stderr, rec.output()
+    assert (bag / 'metadata.yaml').is_file()
+    _, impacts, _ = _read(bag)
+    assert [s for s, _ in impacts] == list(range(1, len(impacts) + 1)) and impacts

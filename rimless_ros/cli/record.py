@@ -143,6 +143,9 @@ def run(args: argparse.Namespace) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         reason = 'interrupted'
     finally:
+        # A second Ctrl-C (or SIGTERM) must not cut the finalization of the bag short.
+        from rimless_ros.ros.shutdown import ignore_stop_signals
+        ignore_stop_signals()
         if bar is not None:
             bar.close()
         bag.close()
