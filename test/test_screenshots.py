@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from typing import Dict, List, Sequence, Tuple
 
 from demo_recording import PARAMS, write_demo
@@ -31,6 +32,12 @@ import pytest
 from rimless_ros.core.params import WheelParams
 from rimless_ros.visualization import paper_recording as paper
 from rimless_ros.visualization.blueprint import default_blueprint, TABS
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.skipif(
+    os.path.realpath(sys.prefix) == os.path.realpath(os.path.join(REPO, '.venv-jazzy')),
+    reason='screenshots: the Jazzy venv has the same rerun-sdk and viewer as the Kilted one '
+           '(no ROS code is involved), so they run once, in the Kilted suite')
 
 SIZES = ('1280x720', '1600x900')
 MENU, TAB_BAR, TIME_PANEL, TITLE = 36, 28, 28, 30
