@@ -313,9 +313,11 @@ class StepAnalyzer:
             self._segments.append(seg)
             self._history = []
             self.total_gap += gap
+            # Two short lines rather than one long one: they must fit an events view.
             events = events + [
-                f'segment start: #{seg.index} at step {imp.step} ({reason}); '
-                f'alpha = {params.alpha:.6g} rad, phi = {params.phi:.6g} rad, {model} model']
+                f'segment start: #{seg.index} at step {imp.step} ({reason})',
+                f'segment #{seg.index}: alpha = {params.alpha:.6g} rad, '
+                f'phi = {params.phi:.6g} rad, {model} model']
         seg = self._segments[-1]
         forward = imp.direction == FORWARD
         if not forward:
