@@ -28,6 +28,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from rimless_ros.core import hybrid
+from rimless_ros.core import simulation
 from rimless_ros.core.params import WheelParams
 from rimless_ros.core.pipeline import AnalysisPipeline, MAX_IMPACT_HISTORY
 from rimless_ros.core.sample_loss import GridLossDetector
@@ -50,7 +51,7 @@ NASTY_TEXT = ('inf', '-inf', 'nan', '1e400', '-1e400', '', 'abc', '1e308', '-1',
 
 @pytest.fixture(scope='module')
 def sim():
-    result = hybrid.simulate(P, MODEL, 40)
+    result = simulation.simulate(P, MODEL, 40)
     assert len(result.impacts) == 40
     return result
 
