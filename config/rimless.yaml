@@ -17,6 +17,8 @@ simulator:
     max_steps: 0                      # [impacts] >= 0
     start_paused: false               # true | false
     frame_id: ''                      # any string
+    terrain_sigma: 0.0                # [rad] >= 0, finite
+    terrain_seed: 0                   # [0, 4611686018427387904]
 analyzer:
   ros__parameters:
     use_sim_time: true                # the analyzer runs on the simulator's /clock

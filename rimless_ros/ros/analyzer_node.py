@@ -70,6 +70,7 @@ from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
 from rimless_ros.ros.parameters import ParamSpec
+from rimless_ros.ros.trial_reporter import TrialReporter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -253,6 +254,7 @@ class AnalyzerNode(Node):
         # A flush as soon as MAX_BATCH samples are buffered, run by this node's executor.
         self._flush_guard = self.create_guard_condition(self._flush)
         self._receiver = JointStateReceiver(self, self._on_joint_state)
+        self._trials = TrialReporter(self, lambda: self._pipeline.sink)  # rough terrain
         self.create_subscription(JointState, topics.IMPACT.name, self._on_impact,
                                  topics.IMPACT.qos())
         self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
@@ -401,6 +403,7 @@ class AnalyzerNode(Node):
         # the arrival order across the two topics.
         self._flush(until=record.impact.time)
         result = self._pipeline.on_impact(record)
+        self._trials.on_impact(record)
         if result is None:
             return
         for text in result.events:
@@ -431,7 +434,9 @@ class AnalyzerNode(Node):
 
     def _on_status(self, msg: Any) -> None:
         self._flush()
-        self._pipeline.on_status(rm.parse_status(msg))
+        values = rm.parse_status(msg)
+        self._pipeline.on_status(values)
+        self._trials.on_status(values)
 
     def _on_reset(self, request: Any, response: Any) -> Any:
         self._flush()
@@ -439,6 +444,7 @@ class AnalyzerNode(Node):
         n = self._pipeline.impacts
         segments = self._pipeline.analyzer.segments
         self._pipeline.reset()
+        self._trials.reset()
         self._last_summary = None
         response.success = True
         response.message = f'analysis cleared ({n} impacts, {segments} segments)'
@@ -476,6 +482,7 @@ class AnalyzerNode(Node):
     def close(self) -> None:
         """Stop the receiver, analyse the buffered samples, close the sink (at shutdown)."""
         try:
+            self._trials.close()
             self._receiver.close()
             self._flush(publish=False)  # the context may be shut down already
         finally:

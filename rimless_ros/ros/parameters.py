@@ -154,6 +154,16 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               'and ignored', 'true | false', 'start-up', read_only=False),
     ParamSpec('frame_id', 'string', '', '', 'header.frame_id of /joint_states',
               'any string', 'immediately'),
+) + (
+    # Rough terrain (docs/metastability.md, ROS section): one slope per stance.
+    ParamSpec('terrain_sigma', 'double', 0.0, 'rad',
+              'rough terrain: each stance gets its own slope from N(phi, terrain_sigma^2) '
+              'truncated to |phi_i| < pi/2 - alpha/2 (phi is then the mean slope); 0 = off',
+              '>= 0, finite', 'next impact', float_range=(0.0, math.inf)),
+    ParamSpec('terrain_seed', 'integer', 0, '-',
+              'seed of the terrain: trial k (k = resets so far) draws its slopes from '
+              'numpy default_rng([terrain_seed, k, first stance])',
+              f'[0, {2 ** 62}]', 'next impact', int_range=(0, 2 ** 62)),
 )
 """Every parameter of the ``simulator`` node, in declaration order."""
 
@@ -221,7 +231,34 @@ def validate(values: Mapping[str, Any]) -> Dict[str, Any]:
         raise ParameterError(f'start_paused must be true or false, got {out["start_paused"]!r}')
     if not isinstance(out['frame_id'], str):
         raise ParameterError(f'frame_id must be a string, got {out["frame_id"]!r}')
+    validate_terrain(out)
     return out
+
+
+TERRAIN_FIELDS = ('terrain_sigma', 'terrain_seed')
+
+
+def validate_terrain(out: Dict[str, Any]) -> None:
+    """Check terrain_sigma (finite, >= 0 rad) and terrain_seed (integer in [0, 2^62]) in place."""
+    out.setdefault('terrain_sigma', 0.0)
+    out.setdefault('terrain_seed', 0)
+    try:
+        out['terrain_sigma'] = check_finite('terrain_sigma', out['terrain_sigma'])
+    except ParameterError as exc:
+        raise ParameterError(f'{exc}; valid: >= 0, finite rad') from None
+    if out['terrain_sigma'] < 0.0:
+        raise ParameterError(f'terrain_sigma must be >= 0 rad (0 = no terrain), got '
+                             f'{out["terrain_sigma"]!r}')
+    seed = out['terrain_seed']
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2 ** 62:
+        raise ParameterError(f'terrain_seed must be an integer in [0, {2 ** 62}], got {seed!r}')
+
+
+def terrain_changed(old: Mapping[str, Any], new: Mapping[str, Any]) -> bool:
+    """Tell whether the slope law changes: a terrain field, or alpha/phi while terrain is on."""
+    if any(old.get(k) != new.get(k) for k in TERRAIN_FIELDS):
+        return True
+    return bool(new.get('terrain_sigma')) and any(old[k] != new[k] for k in ('alpha', 'phi'))
 
 
 def wheel_params(values: Mapping[str, Any]) -> WheelParams:

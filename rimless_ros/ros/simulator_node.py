@@ -42,6 +42,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rimless_ros.core.hybrid import HybridSimulator
 from rimless_ros.core.params import ParameterError
+from rimless_ros.core.trial_stats import trial_terrain
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
@@ -90,8 +91,10 @@ class SimulatorNode(Node):
         values['theta_dot0'] = self._declare(ros_params.SPECS['theta_dot0'],
                                              ros_params.startup_theta_dot0(values))
         self._values = ros_params.validate(values)
+        self._trial = 0  # resets so far: trial k runs on the terrain seeded (seed, k)
         self._sim = HybridSimulator(ros_params.wheel_params(self._values),
-                                    self._values['model'], self._values['theta_dot0'])
+                                    self._values['model'], self._values['theta_dot0'],
+                                    terrain=self._terrain(0))
         self._schedule = SampleSchedule(self._values['publish_rate'],
                                         self._values['real_time_factor'],
                                         self._values['burst_limit'])
@@ -119,6 +122,12 @@ class SimulatorNode(Node):
         self.get_logger().info(
             f'simulating alpha={self._values["alpha"]:g} rad phi={self._values["phi"]:g} '
             f'rad model={self._values["model"]} run_id={self._run_id}')
+
+    def _terrain(self, first_stance: int) -> Any:
+        """Return the terrain of this trial from ``first_stance`` on (None: terrain_sigma 0)."""
+        v = self._values
+        return trial_terrain(v['phi'], v['terrain_sigma'], v['alpha'], v['terrain_seed'],
+                             self._trial, first_stance)
 
     def _declare(self, spec: ros_params.ParamSpec, default: Any) -> Any:
         """Declare one parameter (typed by :func:`type_error`); return its start-up value."""
@@ -254,7 +263,10 @@ class SimulatorNode(Node):
                 'theta_dot0': self._run_theta_dot0, 'paused': self._paused,
                 'run_id': self._run_id,
                 'pending_alpha': pending.alpha if pending else None,
-                'pending_phi': pending.phi if pending else None}
+                'pending_phi': pending.phi if pending else None,
+                'terrain_sigma': self._values['terrain_sigma'],
+                'terrain_phi_mean': self._values['phi'],
+                'terrain_seed': self._values['terrain_seed'], 'trial': self._trial}
 
     def _publish_status(self) -> None:
         self._pub_status.publish(wire.build_status(self._status_values()))
@@ -272,6 +284,8 @@ class SimulatorNode(Node):
     def _on_reset(self, request: Any, response: Any) -> Any:
         """Restart at t = 0 with the current parameters (model, theta_dot0 included)."""
         v = self._values
+        self._trial += 1  # fresh slopes for the new trial
+        self._sim.set_terrain(self._terrain(0))
         self._sim.reset(params=ros_params.wheel_params(v), theta_dot0=v['theta_dot0'],
                         model=v['model'])
         self._start_run()
@@ -322,6 +336,11 @@ class SimulatorNode(Node):
         old, self._values = self._values, candidate
         if any(old[k] != candidate[k] for k in ros_params.WHEEL_FIELDS):
             self._sim.request_params(ros_params.wheel_params(candidate))
+        if ros_params.terrain_changed(old, candidate):
+            # Same path as a phi change: the new law gives the slope of the
+            # stance after the next impact (phi_bar = phi, alpha's truncation).
+            self._sim.request_params(ros_params.wheel_params(candidate))
+            self._sim.set_terrain(self._terrain(self._sim.step_index + 1))
         schedule = self._schedule
         schedule.burst_limit = candidate['burst_limit']
         if (old['publish_rate'] != candidate['publish_rate']

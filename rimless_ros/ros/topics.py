@@ -81,6 +81,12 @@ ANALYSIS: Dict[str, TopicSpec] = {
 ANALYSIS_SUMMARY = TopicSpec(ANALYSIS_PREFIX + 'summary', MSG_DIAGNOSTIC_STATUS, depth=10)
 """The analyzer's summary (theory next to the estimates)."""
 
+TERRAIN_SLOPE = TopicSpec('/rimless/terrain/slope', MSG_FLOAT64, depth=100)
+"""The analyzer's slope phi [rad] of every stance when it begins (rough terrain)."""
+
+TRIALS = TopicSpec('/rimless/trials', MSG_DIAGNOSTIC_STATUS, depth=1, transient_local=True)
+"""The analyzer's latched trial record: falls by mode, online MFPT vs the chain's."""
+
 SIMULATOR_TOPICS: Tuple[TopicSpec, ...] = (JOINT_STATES, CLOCK, IMPACT, STATUS, DIAGNOSTICS,
                                            PARAMETER_EVENTS)
 """What ``rimless record`` records by default (plus ``ANALYSIS_PREFIX*``)."""

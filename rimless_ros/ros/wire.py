@@ -42,8 +42,10 @@ OPTIONAL_IMPACT_FIELDS = ('mass_next', 'leg_length_next', 'gravity_next')
 
 STATUS_KEYS = ('status', 'reason', 'step', 'time', 'alpha', 'phi', 'mass', 'leg_length',
                'gravity', 'model', 'theta_dot0', 'paused', 'run_id', 'pending_alpha',
-               'pending_phi')
-"""KeyValue keys of ``/rimless/status`` (diagnostic_msgs/DiagnosticStatus)."""
+               'pending_phi') + (
+    'terrain_sigma', 'terrain_phi_mean', 'terrain_seed', 'trial')
+"""KeyValue keys of ``/rimless/status`` (diagnostic_msgs/DiagnosticStatus); the terrain
+keys: slope law N(terrain_phi_mean, terrain_sigma^2) per stance (0 = off), trial = resets."""
 
 
 def new_run_id() -> int:
