@@ -31,6 +31,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
+from rimless_ros.cli import terrain_demo
 from rimless_ros.cli.args import (CommandError, finite_float, format_table, positive_int,
                                   print_json, UsageError)
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
@@ -83,6 +84,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rrd', default=None, metavar='PATH',
                         help='let the analyzer write a Rerun recording to PATH')
     parser.add_argument('--json', action='store_true', help='print the segments as JSON')
+    terrain_demo.add_arguments(parser)
 
 
 def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
@@ -109,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
     :func:`rimless_ros.cli.args.report_errors`), after the children are stopped.
     """
     changes = _validate(args)
+    if terrain_demo.enabled(args):
+        terrain_demo.validate(args)
     interrupt = _Interrupt()
     previous_int = signal.signal(signal.SIGINT, interrupt)
     previous_term = signal.signal(signal.SIGTERM, interrupt)
@@ -131,6 +135,12 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous_term)
             signal.signal(signal.SIGINT, previous_int)
     segments, status = result
+    if terrain_demo.enabled(args):
+        if args.json:
+            print_json(segments)
+        else:
+            print(terrain_demo.format_trials(segments))
+        return 0
     if args.json:
         print_json({'steps': args.steps, 'status': status.get('status', 'walking'),
                     'reason': status.get('reason', ''), 'segments': segments})
@@ -172,6 +182,8 @@ def _start_children(args: argparse.Namespace, max_steps: int) -> List[Child]:
         'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
         'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
         'start_paused': True}
+    if terrain_demo.enabled(args):
+        sim_params.update(terrain_demo.simulator_parameters(args))
     ana_params: Dict[str, object] = {'use_sim_time': True}
     if args.rrd:
         ana_params.update({'rerun': 'file', 'rerun_path': args.rrd})
@@ -222,7 +234,8 @@ def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
         node = rclpy.create_node('rimless_demo', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        return _Driver(node, executor, args, changes, children).run()
+        driver = terrain_demo.make_driver(_Driver) if terrain_demo.enabled(args) else _Driver
+        return driver(node, executor, args, changes, children).run()
     finally:
         if node is not None:
             node.destroy_node()

@@ -70,8 +70,8 @@ def trial_terrain(phi_bar: float, sigma: float, alpha: float, seed: int, trial: 
     sigma = ter.check_sigma(sigma)
     if sigma == 0.0:
         return None
-    base = ter.NormalTerrain(phi_bar, sigma, alpha, seed=[int(seed), int(trial),
-                                                           int(first_stance)])
+    key = [int(seed), int(trial), int(first_stance)]
+    base = ter.NormalTerrain(phi_bar, sigma, alpha, seed=key)  # type: ignore[arg-type]
     return base if first_stance == 0 else ShiftedTerrain(base, first_stance)
 
 

@@ -75,6 +75,10 @@ class TrialReporter:
         self._run_id: Optional[str] = None
         self._last_time = 0.0
         self._status: Dict[str, str] = {}
+        self._published_chain = False  # the record with the chain's prediction went out
+        from rclpy.clock import Clock, ClockType
+        # Publish once the worker has solved the chain, also after the last fall.
+        node.create_timer(0.25, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- inputs -------------------------------------------------------------
     def on_status(self, values: Dict[str, str]) -> None:
@@ -126,6 +130,11 @@ class TrialReporter:
         """Stop the worker thread (a running solve finishes in the background)."""
         self._worker.shutdown(wait=False, cancel_futures=True)
 
+    def _poll(self) -> None:
+        """Timer: publish the record when the chain's prediction has just become ready."""
+        if self._law and not self._published_chain and self.prediction():
+            self.publish()
+
     # -- chain ----------------------------------------------------------------
     def _set_law(self, values: Dict[str, str], sigma: float) -> None:
         alpha, phi_bar = _float(values, 'alpha'), _float(values, 'terrain_phi_mean')
@@ -141,6 +150,7 @@ class TrialReporter:
         if key == self._key:
             return
         self._key = key
+        self._published_chain = False
         if key not in self._cache and key not in self._pending:
             q0 = q_of_rate(rate, alpha, omega)
             self._pending[key] = self._worker.submit(self._solve, key, q0)
@@ -173,7 +183,7 @@ class TrialReporter:
 
     # -- outputs --------------------------------------------------------------
     def values(self) -> Dict[str, Any]:
-        """Return the current ``/rimless/trials`` values (trial statistics + chain + law)."""
+        """Return the current record of ``/rimless/trials``: trial statistics, chain, law."""
         out: Dict[str, Any] = dict(self.stats.summary())
         out.update(self.prediction())
         out.update(self._law)
@@ -184,6 +194,7 @@ class TrialReporter:
         """Publish ``/rimless/trials`` (latched) with the current values."""
         from diagnostic_msgs.msg import KeyValue
         values = self.values()
+        self._published_chain = bool(values.get('mfpt_chain') or values.get('chain_error'))
         msg = self._diag()
         msg.name = 'rimless trials'
         msg.hardware_id = 'rimless_ros'

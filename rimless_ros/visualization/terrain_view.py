@@ -1,5 +1,5 @@
 """
-Rerun views of walking on rough terrain: slope per stance, K^- with its quasi-stationary band, falls.
+Rerun views of rough terrain: slope per stance, K^- with its quasi-stationary band, falls.
 
 The wheel on the broken slope itself is the live recording's world view:
 every impact record carries the slope of the stance it ends and of the
@@ -92,7 +92,7 @@ class TerrainView:
 
     def fall(self, t: float, step: int, mode: str, count: int, mfpt_online: Optional[float],
              mfpt_chain: Optional[float]) -> None:
-        """Log a fall (mode, forward-impact count) and the MFPT lines at sim time ``t``."""
+        """Log one fall: its mode, its forward-impact count, the MFPT lines at sim time ``t``."""
         self._at(t, step)
         rec = self.rec
         rec.log('terrain/trials/count', rr.Scalars(float(count)))
