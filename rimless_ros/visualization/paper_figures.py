@@ -430,6 +430,9 @@ def configure_parser(parser: argparse.ArgumentParser, required: bool = True) -> 
                              '(CSV/npz) into DIR (created if missing)')
     parser.add_argument('--formats', default=','.join(FORMATS),
                         help=f'comma-separated image formats of --out ({",".join(FORMATS)})')
+    parser.add_argument('--metastability', action='store_true',
+                        help='with --out: also the rough-terrain figures (MFPT against sigma, '
+                             'quasi-stationary density, fall-mode map; ~30 s)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -450,6 +453,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f'--out is not a directory: {args.out!r}')
     try:
         write_figures(args.out, formats, progress=print)
+        if getattr(args, 'metastability', False):
+            from rimless_ros.visualization import metastability_figures
+            metastability_figures.write_figures(args.out, formats, progress=print)
     except OSError as exc:
         raise ParameterError(f'--out {args.out!r}: {exc.strerror or exc}') from None
     return 0
