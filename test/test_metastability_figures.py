@@ -44,7 +44,7 @@ def test_qsd_density_numbers():
         assert np.allclose(d['density'], res.qsd / dq, rtol=1e-12, atol=0.0)
         mean = float(data['meta'][f'qsd_mean_{model}'][0])
         assert mean == pytest.approx(float(np.sum(d['q'] * d['density']) * dq), rel=1e-12)
-        # q_eq = Delta E / sin^2(alpha) (eq. 2.03), nonlinear Delta E/(m g l) = 2 sin(a/2) sin(phi).
+        # q_eq = Delta E / sin^2(alpha) (eq. 2.03); nonlinear Delta E/(m g l) = 2 sin(a/2) sin(phi)
         gain = 2 * math.sin(0.3) * math.sin(0.07) if model == 'nonlinear' else 0.6 * 0.07
         assert float(data['meta'][f'q_eq_{model}'][0]) == pytest.approx(
             gain / math.sin(0.6) ** 2, rel=1e-12)

@@ -108,7 +108,7 @@ def mfpt_vs_sigma_data(alpha: float = ALPHA_SWEEP, phi_bars: Sequence[float] = P
 
 
 def qsd_density_data(point: Sequence[float] = QSD_POINT, grid: int = GRID) -> Data:
-    """The quasi-stationary density of q = K^-/(m g l) per unit q for both models."""
+    """Return the quasi-stationary density of q = K^-/(m g l) per unit q, both models."""
     alpha, phi, sigma = point
     out: Data = {}
     meta_part = {'alpha': [alpha], 'phi_bar': [phi], 'sigma': [sigma]}
