@@ -62,6 +62,7 @@ def test_trial_stats_counts_falls_by_mode():
     stats.on_impact(44, 1, True)
     s = stats.summary()
     assert (s['completed'], s['trials'], s['steps'], s['total_steps']) == (3, 4, 1, 9)
+    assert s['received'] == 7  # forward impacts that arrived (2 of run 22 were lost)
     assert (s['falls_roll_back'], s['falls_rest'], s['falls_lift_off']) == (1, 1, 1)
     counts = np.array([5.0, 3.0, 0.0])
     half = Z95 * counts.std(ddof=1) / math.sqrt(3)
@@ -189,11 +190,12 @@ def test_simulator_runs_on_the_trial_slopes(simulator):
 # the demo end to end
 # ---------------------------------------------------------------------------
 
-def test_demo_terrain_trials_match_offline_replay(rimless_cli):
+def test_demo_terrain_trials_match_offline_replay(rimless_cli, tmp_path):
     trials, seed = 4, 3
+    rrd = tmp_path / 'terrain.rrd'
     proc = rimless_cli('demo', '--alpha', ALPHA, '--phi', PHI_BAR, '--terrain-sigma', SIGMA,
                        '--terrain-seed', seed, '--trials', trials, '--real-time-factor', 0,
-                       '--json', timeout=180)
+                       '--json', '--rrd', rrd, timeout=180)
     assert proc.returncode == 0, proc.stderr
     record = json.loads(proc.stdout)
     expected = [replay_trial(seed, k) for k in range(trials)]
@@ -206,6 +208,36 @@ def test_demo_terrain_trials_match_offline_replay(rimless_cli):
     ref = meta.solve_with_error(ALPHA, PHI_BAR, SIGMA, 'nonlinear', grid=1000)
     assert float(record['mfpt_chain']) == pytest.approx(ref.mfpt, rel=1e-12)
     assert float(record['mfpt_chain_start']) == pytest.approx(ref.mfpt, rel=1e-9)
+    check_recording(rrd, seed, expected, record)
+
+
+def check_recording(path, seed, expected, record):
+    """Check the recording: slopes per stance, K^- with the QSD band, one event per fall."""
+    import rrd_reader
+    rrd = rrd_reader.read_rrd(str(path))
+    _, slopes = rrd.scalars('terrain/slope')
+    _, q_minus = rrd.scalars('terrain/k_minus/measured')
+    omega2 = 9.81 / 1.0
+    for k, (count, _) in enumerate(expected):
+        params = WheelParams(alpha=ALPHA, phi=PHI_BAR)
+        sim = HybridSimulator(params, 'nonlinear',
+                              theory.theta_dot_plus_eq(params, 'nonlinear'),
+                              terrain=trial_terrain(PHI_BAR, SIGMA, ALPHA, seed, k))
+        # Every stance of the trial up to its fall is drawn with its own slope ...
+        assert np.all(np.isin(sim.terrain.slopes(0, count + 1), slopes))
+        # ... and K^-/(m g l) before each of its forward impacts.
+        for _ in range(count):
+            q = sim.step().theta_dot_minus ** 2 / (2.0 * omega2)
+            assert np.min(np.abs(q_minus - q)) <= 1e-12 * q
+    _, low = rrd.scalars('terrain/k_minus/qsd_q05')
+    _, high = rrd.scalars('terrain/k_minus/qsd_q95')
+    assert low.size and np.all(low == float(record['qsd_q05']))
+    assert np.all(high == float(record['qsd_q95']))
+    _, counts = rrd.scalars('terrain/trials/count')
+    assert sorted(counts) == sorted(c for c, _ in expected)
+    falls = [t for t in rrd_reader.text_log(rrd) if t.startswith('fall: ')]
+    assert len(falls) == len(expected)
+    assert rrd.blueprints >= 2  # the default layout, then the one with the terrain tab
 
 
 def test_demo_terrain_table_and_bad_input(rimless_cli):

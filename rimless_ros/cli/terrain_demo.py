@@ -106,6 +106,10 @@ def make_driver(base: type) -> type:
             self.trials = {kv.key: kv.value for kv in msg.values}
             self.last_impact_wall = time.monotonic()
 
+        def _received(self) -> bool:
+            t = self.trials
+            return int(t.get('received') or 0) >= int(t.get('total_steps') or 0)
+
         def _completed(self) -> int:
             return int(self.trials.get('completed') or 0)
 
@@ -120,7 +124,11 @@ def make_driver(base: type) -> type:
             from rimless_ros.cli.demo import DemoError, DISCOVERY_TIMEOUT, STALL_TIMEOUT
             from rimless_ros.cli.progress import progress_bar
             node = self.node
+            # The analyzer's impact and status subscriptions too (the demo has
+            # one of each): a fall is seen on the status it must not miss.
             self._spin_until(lambda: node.count_subscribers(topics.JOINT_STATES.name) >= 1
+                             and node.count_subscribers(topics.IMPACT.name) >= 2
+                             and node.count_subscribers(topics.STATUS.name) >= 2
                              and self.pause.service_is_ready()
                              and self.reset.service_is_ready(),
                              DISCOVERY_TIMEOUT, 'the simulator and the analyzer to start')
@@ -138,9 +146,13 @@ def make_driver(base: type) -> type:
                         # The next trial: new run_id, fresh slopes.
                         self._call(self.reset, self.trigger_type.Request(), '/simulator/reset')
                 self._call(self.pause, self.setbool_type.Request(data=True), '/simulator/pause')
+                # Every impact analysed (a fall's status can overtake its
+                # last impact), and the chain solved.
                 self._spin_until(lambda: bool(self.trials.get('mfpt_chain')
-                                              or self.trials.get('chain_error')),
-                                 ANSWER_TIMEOUT, "the chain's prediction on /rimless/trials")
+                                              or self.trials.get('chain_error'))
+                                 and self._received(), ANSWER_TIMEOUT,
+                                 "the chain's prediction and the last impacts on "
+                                 '/rimless/trials')
                 self._progress(bar)
             return self.trials, {}
 

@@ -102,6 +102,8 @@ class TrialStats:
     completed: List[Trial] = field(default_factory=list)
     current: Optional[Trial] = None
     total_steps: int = 0
+    received: int = 0
+    """Forward impacts received (any run; reaches total_steps once nothing is in flight)."""
 
     def _trial(self, run_id: int) -> Optional[Trial]:
         """Return the trial of ``run_id``, starting it if new (None: an older run's message)."""
@@ -119,6 +121,7 @@ class TrialStats:
 
         A backward impact is a roll-back fall after ``step - 1`` forward impacts.
         """
+        self.received += int(forward)
         trial = self._trial(run_id)
         if trial is None or trial.fall is not None:
             return None
@@ -162,6 +165,7 @@ class TrialStats:
             'trials': len(self.completed) + (1 if walking else 0),
             'completed': len(self.completed),
             'steps': cur.steps if walking else 0, 'total_steps': self.total_steps,
+            'received': self.received,
             'last_fall': self.completed[-1].fall if self.completed else None,
             'mfpt_online': mean, 'mfpt_ci_lo': lo, 'mfpt_ci_hi': hi}
         out.update({f'falls_{mode}': n for mode, n in self.falls().items()})

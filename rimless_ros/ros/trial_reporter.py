@@ -10,7 +10,8 @@ Glue between the analyzer node and :mod:`rimless_ros.core.trial_stats`
 * ``/rimless/trials`` (diagnostic_msgs/DiagnosticStatus, latched): after
   every impact and fall while the terrain is on, KeyValues
   :data:`TRIAL_KEYS`: trials, completed, the running forward-impact count of
-  the trial in progress (``steps``) and since start (``total_steps``), falls
+  the trial in progress (``steps``) and since start (``total_steps``; of
+  them ``received`` = forward impacts already seen by the analyzer), falls
   by mode, ``last_fall``, the online MFPT with its 95 % interval and the
   chain's prediction (``mfpt_chain`` from the gait of phi_bar,
   ``mfpt_chain_start`` from the trials' actual start rate theta_dot0,
@@ -25,19 +26,23 @@ from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
 import math
-from typing import Any, Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from rimless_ros.core.params import ParameterError
 from rimless_ros.core.trial_stats import chain_prediction, q_of_rate, TrialStats
 from rimless_ros.ros import topics
 from rimless_ros.ros.wire import kv_text
 
-TRIAL_KEYS = ('trials', 'completed', 'steps', 'total_steps', 'falls_roll_back', 'falls_rest',
-              'falls_lift_off', 'last_fall', 'mfpt_online', 'mfpt_ci_lo', 'mfpt_ci_hi',
-              'mfpt_chain', 'mfpt_chain_start', 'mfpt_chain_error', 'mfpt_lambda2',
-              'chain_roll_back', 'chain_rest', 'chain_lift_off', 'q_eq', 'qsd_q05', 'qsd_q95',
-              'alpha', 'phi_bar', 'sigma', 'model', 'theta_dot0', 'run_id', 'chain_error')
+TRIAL_KEYS = (
+    'trials', 'completed', 'steps', 'total_steps', 'received', 'falls_roll_back', 'falls_rest',
+    'falls_lift_off', 'last_fall', 'mfpt_online', 'mfpt_ci_lo', 'mfpt_ci_hi', 'mfpt_chain',
+    'mfpt_chain_start', 'mfpt_chain_error', 'mfpt_lambda2', 'chain_roll_back', 'chain_rest',
+    'chain_lift_off', 'q_eq', 'qsd_q05', 'qsd_q95', 'alpha', 'phi_bar', 'sigma', 'model',
+    'theta_dot0', 'run_id', 'chain_error')
 """KeyValue keys of ``/rimless/trials`` (empty value = not known yet)."""
+
+MAX_EARLY = 10000
+"""Most impacts kept for drawing while the terrain law is not known yet."""
 
 LawKey = Tuple[float, float, float, str, float]
 """(alpha, phi_bar, sigma, model, theta_dot0 / omega) of a chain prediction."""
@@ -75,6 +80,7 @@ class TrialReporter:
         self._run_id: Optional[str] = None
         self._last_time = 0.0
         self._status: Dict[str, str] = {}
+        self._early: List[Any] = []  # impacts received before the first terrain status
         self._published_chain = False  # the record with the chain's prediction went out
         from rclpy.clock import Clock, ClockType
         # Publish once the worker has solved the chain, also after the last fall.
@@ -86,16 +92,13 @@ class TrialReporter:
         sigma = _float(values, 'terrain_sigma') or 0.0
         run_id = values.get('run_id', '')
         self._last_time = _float(values, 'time') or self._last_time
+        if sigma > 0.0:
+            self._set_law(values, sigma)
         if run_id and run_id != self._run_id:
             self._run_id = run_id
             phi = _float(values, 'phi')
             if phi is not None and (_float(values, 'step') or 0.0) == 0.0:
-                self._publish_slope(phi)
-                view = self._terrain_view()
-                if view is not None and sigma > 0.0:
-                    view.stance(0.0, 0, phi)
-        if sigma > 0.0:
-            self._set_law(values, sigma)
+                self._publish_slope(phi)  # the first stance's slope
         if not self._law or not run_id.isdigit():
             return
         trial = self.stats.on_status(int(run_id), values.get('status', ''),
@@ -108,19 +111,30 @@ class TrialReporter:
         """Count one impact (``wire.ImpactRecord``); publish the next stance's slope."""
         impact = record.impact
         self._publish_slope(impact.phi_next)
-        if not self._law:
-            return
-        self._last_time = impact.time
+        self._last_time = max(self._last_time, impact.time)
         view = self._terrain_view()
         if view is not None:
-            omega2 = record.gravity / record.leg_length
-            view.impact(impact.time, impact.step,
-                        impact.theta_dot_minus ** 2 / (2.0 * omega2), impact.phi_next)
+            self._draw(view, record)
+        elif not self._law and len(self._early) < MAX_EARLY:
+            # Impacts from the latched history can arrive before the first
+            # status: drawn once the status tells that the terrain is on.
+            self._early.append(record)
         trial = self.stats.on_impact(int(record.run_id), impact.step,
                                      impact.direction == 'forward')
         if trial is not None:
             self._on_fall(trial)
-        self.publish()
+        if self._law:
+            self.publish()
+
+    @staticmethod
+    def _draw(view: Any, record: Any) -> None:
+        """Log one impact on the Rerun terrain view (the first stance's slope at step 1)."""
+        impact = record.impact
+        if impact.step == 1:
+            view.stance(impact.time - impact.period, 0, impact.phi)
+        omega2 = record.gravity / record.leg_length
+        view.impact(impact.time, impact.step, impact.theta_dot_minus ** 2 / (2.0 * omega2),
+                    impact.phi_next)
 
     def reset(self) -> None:
         """Forget the trials (the analyzer's ~/reset); the chain cache is kept."""
@@ -147,6 +161,12 @@ class TrialReporter:
         key: LawKey = (alpha, phi_bar, sigma, model, rate / omega)
         self._law = {'alpha': alpha, 'phi_bar': phi_bar, 'sigma': sigma, 'model': model,
                      'theta_dot0': rate}
+        self._status = values
+        view = self._terrain_view()
+        if view is not None:
+            for early in self._early:
+                self._draw(view, early)
+        self._early = []
         if key == self._key:
             return
         self._key = key
@@ -154,7 +174,6 @@ class TrialReporter:
         if key not in self._cache and key not in self._pending:
             q0 = q_of_rate(rate, alpha, omega)
             self._pending[key] = self._worker.submit(self._solve, key, q0)
-        self._status = values
 
     def _solve(self, key: LawKey, q0: float) -> Dict[str, Any]:
         """Worker thread: the chain's prediction for ``key`` (or the reason it has none)."""
@@ -223,6 +242,8 @@ class TrialReporter:
     def _terrain_view(self) -> Any:
         """Return the Rerun terrain view on the analyzer's recording (None without Rerun)."""
         if self._view is None:
+            if not self._law:
+                return None  # no terrain: nothing to add to the recording
             sink = self._sink()
             rec = getattr(sink, 'recording', None)
             if rec is None:
