@@ -56,7 +56,8 @@ def test_trial_stats_counts_falls_by_mode():
     assert (fell.steps, fell.fall) == (5, 'roll_back')
     assert stats.on_status(11, 'at_rest', 9) is None  # the same trial cannot fall twice
     stats.on_impact(22, 1, True)
-    assert stats.on_status(22, 'flight', 3).fall == 'lift_off'  # impacts 2, 3 were lost
+    assert stats.on_status(22, 'flight', 3) is None  # impacts 2, 3 not here yet
+    assert stats.settle().fall == 'lift_off'  # they were lost
     stats.on_impact(11, 7, False)  # a late message of the first trial
     assert stats.on_status(33, 'at_rest', 0).steps == 0
     stats.on_impact(44, 1, True)
@@ -70,6 +71,14 @@ def test_trial_stats_counts_falls_by_mode():
     assert (s['mfpt_ci_lo'], s['mfpt_ci_hi']) == pytest.approx(
         (counts.mean() - half, counts.mean() + half), rel=1e-14)
     assert online_mfpt(np.array([4.0])) == (4.0, None, None)
+    # A status that overtakes its impacts: rest after a roll-back is a roll-back ...
+    assert stats.on_status(44, 'at_rest', 4) is None
+    assert stats.on_impact(44, 2, False).fall == 'roll_back'
+    # ... and after forward impacts only, a rest once they have all arrived.
+    assert stats.on_status(55, 'at_rest', 2) is None
+    assert stats.on_impact(55, 1, True) is None
+    assert stats.on_impact(55, 2, True).fall == 'rest'
+    assert [t.steps for t in stats.completed[-2:]] == [1, 2]
 
 
 def test_chain_prediction_matches_core():
@@ -240,11 +249,26 @@ def check_recording(path, seed, expected, record):
     assert rrd.blueprints >= 2  # the default layout, then the one with the terrain tab
 
 
-def test_demo_terrain_table_and_bad_input(rimless_cli):
+def test_demo_terrain_roll_back_and_rest_falls(rimless_cli):
+    # (0.4, 0.05, 0.1): MFPT 55, falls roll-back 0.79, rest 0.21 (chain).  The
+    # rest status can overtake the backward impact of a roll-back: the modes
+    # must still be those of the offline replay.
+    from rimless_ros.cli.terrain_demo import format_trials
     proc = rimless_cli('demo', '--alpha', 0.4, '--phi', 0.05, '--terrain-sigma', 0.1,
-                       '--trials', 3, '--real-time-factor', 0, timeout=180)
+                       '--terrain-seed', 1, '--trials', 8, '--real-time-factor', 0, '--json',
+                       timeout=180)
     assert proc.returncode == 0, proc.stderr
-    assert 'MFPT [forward impacts]' in proc.stdout and 'falls: roll_back' in proc.stdout
+    record = json.loads(proc.stdout)
+    expected = [replay_trial(1, k, alpha=0.4, phi=0.05, sigma=0.1) for k in range(8)]
+    assert {m for _, m in expected} == {'roll_back', 'rest'}  # both modes occur here
+    for mode in ('roll_back', 'rest', 'lift_off'):
+        assert int(record[f'falls_{mode}']) == sum(m == mode for _, m in expected)
+    assert int(record['total_steps']) == sum(c for c, _ in expected)
+    table = format_trials(record)
+    assert 'MFPT [forward impacts]' in table and 'falls: roll_back' in table
+
+
+def test_demo_terrain_bad_input(rimless_cli):
     bad = rimless_cli('demo', '--terrain-sigma', -0.1)
     assert bad.returncode == 2 and '--terrain-sigma must be >= 0' in bad.stderr
     long = rimless_cli('demo', '--alpha', 0.4, '--phi', 0.1, '--terrain-sigma', 0.04)

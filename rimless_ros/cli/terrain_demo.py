@@ -30,6 +30,8 @@ from rimless_ros.ros import topics
 
 MAX_EXPECTED_STEPS = 100000
 """Refuse runs whose expected length trials x chain MFPT exceeds this [impacts]."""
+LAST_IMPACTS_TIMEOUT = 5.0
+"""Seconds to wait for the analyzer to receive the impacts of the last trial."""
 ANSWER_TIMEOUT = 60.0
 """Seconds to wait for the analyzer's record after the last fall (chain solve included)."""
 
@@ -146,13 +148,14 @@ def make_driver(base: type) -> type:
                         # The next trial: new run_id, fresh slopes.
                         self._call(self.reset, self.trigger_type.Request(), '/simulator/reset')
                 self._call(self.pause, self.setbool_type.Request(data=True), '/simulator/pause')
-                # Every impact analysed (a fall's status can overtake its
-                # last impact), and the chain solved.
                 self._spin_until(lambda: bool(self.trials.get('mfpt_chain')
-                                              or self.trials.get('chain_error'))
-                                 and self._received(), ANSWER_TIMEOUT,
-                                 "the chain's prediction and the last impacts on "
-                                 '/rimless/trials')
+                                              or self.trials.get('chain_error')),
+                                 ANSWER_TIMEOUT, "the chain's prediction on /rimless/trials")
+                # A fall's status can overtake its last impacts: let the analyzer
+                # see them (for its Rerun recording; the counts are already final).
+                end = time.monotonic() + LAST_IMPACTS_TIMEOUT
+                self._spin_until(lambda: self._received() or time.monotonic() > end,
+                                 LAST_IMPACTS_TIMEOUT + 1.0, 'the last impacts')
                 self._progress(bar)
             return self.trials, {}
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 from rimless_ros.core import metastability as meta
@@ -87,6 +87,8 @@ class Trial:
     steps: int = 0
     fall: Optional[str] = None
     """None while walking, else one of :data:`rimless_ros.core.terrain.FALL_MODES`."""
+    pending: Optional[Tuple[str, int]] = None
+    """(mode, step) of a rest / flight status whose impacts have not all arrived yet."""
 
 
 @dataclass
@@ -125,20 +127,39 @@ class TrialStats:
         trial = self._trial(run_id)
         if trial is None or trial.fall is not None:
             return None
-        if forward:
-            if step > trial.steps:
-                self.total_steps += step - trial.steps
-                trial.steps = step
-            return None
-        return self._fall(trial, 'roll_back', step - 1)
+        if not forward:
+            return self._fall(trial, 'roll_back', step - 1)
+        if step > trial.steps:
+            self.total_steps += step - trial.steps
+            trial.steps = step
+        if trial.pending is not None and trial.steps >= trial.pending[1]:
+            return self._fall(trial, *trial.pending)
+        return None
 
     def on_status(self, run_id: int, status: str, step: int) -> Optional[Trial]:
-        """Record a fall from the simulator's ``status`` (at_rest / flight) at impact ``step``."""
+        """
+        Record a fall from the simulator's ``status`` (at_rest / flight) at impact ``step``.
+
+        The status can overtake the impacts before it (another topic): the fall
+        is decided once impacts 1 .. step have arrived, since a backward one
+        among them makes it a roll-back (the wheel rolled back, then came to
+        rest).  :meth:`settle` decides it without them (lost impacts).
+        """
         trial = self._trial(run_id)
         mode = FALL_BY_STATUS.get(status)
         if trial is None or trial.fall is not None or mode is None:
             return None
-        return self._fall(trial, mode, step)
+        if trial.steps >= step:
+            return self._fall(trial, mode, step)
+        trial.pending = (mode, step)
+        return None
+
+    def settle(self) -> Optional[Trial]:
+        """Decide a pending status fall of the current trial now (its impacts are lost)."""
+        cur = self.current
+        if cur is None or cur.fall is not None or cur.pending is None:
+            return None
+        return self._fall(cur, *cur.pending)
 
     def _fall(self, trial: Trial, mode: str, steps: int) -> Trial:
         # Every impact before the fall was forward: the count is the step index.

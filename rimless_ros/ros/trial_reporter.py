@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
 import math
+import time
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from rimless_ros.core.params import ParameterError
@@ -40,6 +41,9 @@ TRIAL_KEYS = (
     'chain_lift_off', 'q_eq', 'qsd_q05', 'qsd_q95', 'alpha', 'phi_bar', 'sigma', 'model',
     'theta_dot0', 'run_id', 'chain_error')
 """KeyValue keys of ``/rimless/trials`` (empty value = not known yet)."""
+
+SETTLE_AFTER = 2.0
+"""Wall seconds after which a status fall is decided without its missing impacts."""
 
 MAX_EARLY = 10000
 """Most impacts kept for drawing while the terrain law is not known yet."""
@@ -81,6 +85,7 @@ class TrialReporter:
         self._last_time = 0.0
         self._status: Dict[str, str] = {}
         self._early: List[Any] = []  # impacts received before the first terrain status
+        self._pending_fall: Tuple[Any, float] = (None, 0.0)  # (pending fall, since [s])
         self._published_chain = False  # the record with the chain's prediction went out
         from rclpy.clock import Clock, ClockType
         # Publish once the worker has solved the chain, also after the last fall.
@@ -145,7 +150,16 @@ class TrialReporter:
         self._worker.shutdown(wait=False, cancel_futures=True)
 
     def _poll(self) -> None:
-        """Timer: publish the record when the chain's prediction has just become ready."""
+        """Timer: settle a status fall whose impacts never came; publish a new prediction."""
+        cur = self.stats.current
+        pending = cur.pending if cur is not None and cur.fall is None else None
+        if pending != self._pending_fall[0]:
+            self._pending_fall = (pending, time.monotonic())
+        elif pending is not None and time.monotonic() - self._pending_fall[1] > SETTLE_AFTER:
+            trial = self.stats.settle()
+            if trial is not None:
+                self._on_fall(trial)
+                self.publish()
         if self._law and not self._published_chain and self.prediction():
             self.publish()
 
