@@ -139,11 +139,19 @@ def terrain_blueprint(base: Any) -> rrb.Blueprint:
     """
     Return ``base`` (an rrb.Blueprint, e.g. ``blueprint.default_blueprint``) with a terrain tab.
 
-    The base layout's root container is the first tab; the terrain views the second.
+    A base whose root is ``rrb.Tabs`` (walk, stability) gets "terrain" as its
+    last tab; any other root becomes the first tab next to it.  The active tab
+    stays the base's.
     """
     root = getattr(base, 'root_container', None)
-    tabs = [root] if root is not None else []
-    return rrb.Blueprint(rrb.Tabs(*tabs, terrain_container(), active_tab=0),
+    if isinstance(root, rrb.Tabs):
+        tabs = list(root.contents)
+        active = root.active_tab
+    else:
+        tabs = [root] if root is not None else []
+        active = None
+    tabs.append(terrain_container())
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active),
                          rrb.TimePanel(timeline='sim_time', play_state='following',
                                        state='collapsed'),
                          collapse_panels=True)
