@@ -16,6 +16,10 @@ Thin glue over :class:`rimless_ros.core.hybrid.HybridSimulator` (no physics here
   called and the impact is published on ``/rimless/impact``;
 * ``/rimless/status`` (latched) at start, on every status change, parameter
   change, reset and pause; ``/diagnostics`` at 1 Hz.
+* rough terrain (``terrain_sigma`` > 0): every stance gets its own slope from
+  :func:`rimless_ros.core.trial_stats.trial_terrain` through the simulator's
+  terrain, the rule of a runtime phi change; ``~/reset`` starts the next
+  trial on fresh slopes (docs/metastability.md, ROS).
 
 Parameters and when changes take effect: :mod:`rimless_ros.ros.parameters` and
 ``docs/ros.md``; they are typed by :func:`type_error` (a value of another ROS
