@@ -84,9 +84,15 @@ def validate(args: argparse.Namespace) -> float:
 
 def simulator_parameters(args: argparse.Namespace) -> Dict[str, object]:
     """Return the simulator parameters of a terrain run (start on the gait of phi)."""
-    params = WheelParams(alpha=args.alpha, phi=args.phi)
-    return {'terrain_sigma': float(args.terrain_sigma), 'terrain_seed': int(args.terrain_seed),
-            'theta_dot0': float(theory.theta_dot_plus_eq(params, args.model)), 'max_steps': 0}
+    out: Dict[str, object] = {'terrain_sigma': float(args.terrain_sigma),
+                              'terrain_seed': int(args.terrain_seed), 'max_steps': 0}
+    try:
+        rate = theory.theta_dot_plus_eq(WheelParams(alpha=args.alpha, phi=args.phi), args.model)
+    except ParameterError:
+        rate = None  # reported by the demo's validation
+    if rate is not None:
+        out['theta_dot0'] = float(rate)
+    return out
 
 
 def make_driver(base: type) -> type:
