@@ -19,7 +19,7 @@ from typing import Any, Dict, Tuple
 
 import numpy as np
 
-from rimless_ros.core.params import ParameterError, WheelParams
+from rimless_ros.core.params import check_alpha, check_positive, ParameterError, WheelParams
 from rimless_ros.core.records import check_index, status_number, validate_impact_record
 from rimless_ros.ros import wire
 
@@ -51,7 +51,8 @@ MAX_STATUS_VALUES = 256
 MAX_TEXT = 4096
 """Longest accepted status key/value/message text [characters]."""
 STATUS_NUMBERS = ('step', 'time', 'alpha', 'phi', 'mass', 'leg_length', 'gravity',
-                  'theta_dot0', 'run_id', 'pending_alpha', 'pending_phi')
+                  'theta_dot0', 'run_id', 'pending_alpha', 'pending_phi', 'terrain_sigma',
+                  'terrain_phi_mean')
 """Status keys that must be '' or a finite number."""
 PARAM_KEYS = ('alpha', 'phi', 'mass', 'leg_length', 'gravity')
 
@@ -205,10 +206,16 @@ def decode_status(msg: Any) -> Dict[str, str]:
     except (ParameterError, AttributeError, TypeError) as exc:
         raise InputError('malformed_status',
                          f'ignoring a malformed /rimless/status: {exc}') from None
-    if all(numbers[k] is not None for k in PARAM_KEYS):
-        try:
+    try:
+        if all(numbers[k] is not None for k in PARAM_KEYS):
             WheelParams(**{k: numbers[k] for k in PARAM_KEYS})
-        except ParameterError as exc:
-            raise InputError('invalid_status',
-                             f'ignoring an invalid /rimless/status: {exc}') from None
+        # Also each one given alone (the terrain trial reporter reads g and l).
+        if numbers['alpha'] is not None:
+            check_alpha(numbers['alpha'])
+        for key, unit in (('mass', 'kg'), ('leg_length', 'm'), ('gravity', 'm/s^2')):
+            if numbers[key] is not None:
+                check_positive(key, numbers[key], unit)
+    except ParameterError as exc:
+        raise InputError('invalid_status',
+                         f'ignoring an invalid /rimless/status: {exc}') from None
     return out
