@@ -65,12 +65,14 @@ def raw_publisher(duration):
     deadline = time.monotonic() + TIMEOUT
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
+    msg = wire.build_joint_state(0.0, 0.1, 0.2, 0.3)
+    c0 = time.process_time()
     end = time.monotonic() + duration
     k = 0
     while time.monotonic() < end:
-        pub.publish(wire.build_joint_state(k / 100.0, 0.1, 0.2, 0.3))
+        pub.publish(msg)
         k += 1
-    print(json.dumps({'sent': k}), flush=True)
+    print(json.dumps({'sent': k, 'cpu': time.process_time() - c0}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -93,6 +95,52 @@ def raw_subscriber(duration):
             time.monotonic() < deadline + duration):
         rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps({'received': count[0], 'rate': count[0] / duration}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bare_publisher(duration, burst):
+    """
+    Publish prebuilt /raw_joint_states from a 1 ms steady timer, ``burst`` per tick.
+
+    The simulator's publish path at real_time_factor 0 without the physics:
+    the same executor (``rclpy.spin``'s SingleThreadedExecutor), the same
+    timer period (sample_schedule.TICK_PERIOD) and samples per tick, the
+    messages built before the run.  Prints the samples sent and this
+    process's CPU seconds (all threads, DDS included) over the run.
+    """
+    import resource
+
+    import rclpy
+    from rclpy.clock import Clock, ClockType
+    from rclpy.executors import SingleThreadedExecutor
+    from rimless_ros.ros.sample_schedule import TICK_PERIOD
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    node = rclpy.create_node('rimless_bench_bare')
+    executor.add_node(node)
+    pub = node.create_publisher(JointState, '/raw_joint_states', topics.JOINT_STATES.qos())
+    deadline = time.monotonic() + TIMEOUT
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    msgs = [wire.build_joint_state(k / 100.0, 0.1, 0.2, 0.3) for k in range(burst)]
+    sent = [0]
+
+    def tick():
+        for msg in msgs:
+            pub.publish(msg)
+        sent[0] += burst
+    node.create_timer(TICK_PERIOD, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def cpu():
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+    c0, t0 = cpu(), time.monotonic()
+    while time.monotonic() < t0 + duration:
+        executor.spin_once(timeout_sec=0.05)
+    wall = time.monotonic() - t0
+    print(json.dumps({'sent': sent[0], 'cpu': cpu() - c0, 'wall': wall}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -125,18 +173,24 @@ def reference_publisher(duration):
         rclpy.try_shutdown()
 
 
-def _self_cmd(mode, duration):
-    return [sys.executable, os.path.abspath(__file__), mode, '--duration', str(duration)]
+def _self_cmd(mode, duration, *extra):
+    return [sys.executable, os.path.abspath(__file__), mode, '--duration', str(duration),
+            *extra]
 
 
-def measure_raw(duration):
+def _last_json(child):
+    child._out.seek(0)
+    return json.loads(child._out.read().decode().strip().splitlines()[-1])
+
+
+def measure_raw(duration, publisher='--raw-pub', *extra):
+    """Return the raw subscriber's counts, with the publisher's under 'pub'."""
     sub = Child('raw_sub', _self_cmd('--raw-sub', duration))
-    pub = Child('raw_pub', _self_cmd('--raw-pub', duration))
+    pub = Child('raw_pub', _self_cmd(publisher, duration, *extra))
     try:
         sub.proc.wait(timeout=TIMEOUT + 2 * duration)
         pub.proc.wait(timeout=TIMEOUT)
-        sub._out.seek(0)
-        return json.loads(sub._out.read().decode().strip().splitlines()[-1])
+        return dict(_last_json(sub), pub=_last_json(pub))
     finally:
         stop_all([sub, pub])
 
@@ -216,6 +270,7 @@ def measure_pipeline_max(b, duration, burst):
                (('rimless_simulator', sim), ('rimless_analyzer', ana))}
         b.call(pause, SetBool.Request(data=True))
         wall = time.monotonic() - t0
+        sim_cpu_seconds = cpu_seconds(sim.pid) - c0['rimless_simulator']
         b.spin_until(lambda: got['status'] and got['status']['paused'] == 'True', TIMEOUT,
                      'paused')
         steps = int(got['status']['step'])
@@ -243,7 +298,9 @@ def measure_pipeline_max(b, duration, burst):
                 'received_share': int(counters['received']) / published,
                 'energy_rate': int(counters['energy_messages']) / wall,
                 'published_rate': published / wall, 'steps': steps, 'analysed': analysed,
-                'lost': steps - analysed, 'gaps': gaps, 'cpu': cpu}
+                'lost': steps - analysed, 'gaps': gaps, 'cpu': cpu,
+                'sim_cpu_seconds': sim_cpu_seconds,
+                'burst': burst}
     finally:
         stop_all([sim, ana])
 
@@ -280,9 +337,14 @@ def collect_lags(b, topic, duration, ready, start=None):
 
 def measure_reference(b, duration):
     ref = Child('reference', _self_cmd('--ref-pub', duration))
+    c0 = {}
     try:
-        lags, wall = collect_lags(b, REFERENCE_TOPIC, duration, lambda: True)
-        return lag_statistics(lags, wall)
+        lags, wall = collect_lags(b, REFERENCE_TOPIC, duration, lambda: True,
+                                  lambda: c0.update(cpu=cpu_seconds(ref.pid), t=time.monotonic()))
+        out = lag_statistics(lags, wall)
+        out['cpu'] = {'reference': (cpu_seconds(ref.pid) - c0['cpu'])
+                      / (time.monotonic() - c0['t'])}
+        return out
     finally:
         stop_all([ref])
 
@@ -308,14 +370,58 @@ def measure_real_time(b, duration):
         stop_all([sim, ana])
 
 
+def load():
+    """Return the 1-min load average."""
+    return os.getloadavg()[0]
+
+
+def one_run(args, burst):
+    """Measure every case once; return a dict of the results with the load before each."""
+    out = {}
+    if not args.real_time_only:
+        out['load_raw'] = load()
+        out['raw'] = measure_raw(args.duration)
+        out['load_bare'] = load()
+        out['bare'] = measure_raw(args.duration, '--bare-pub', '--bare-burst', str(burst))
+    b = Bench()
+    try:
+        if not args.real_time_only:
+            out['load_max'] = load()
+            out['max'] = measure_pipeline_max(b, args.duration, burst)
+        out['load_rt'] = load()
+        out['rt'] = measure_real_time(b, args.duration)
+        out['load_ref'] = load()
+        out['ref'] = measure_reference(b, args.duration)
+    finally:
+        b.close()
+    return out
+
+
+def ratios(run):
+    """Return the outcome ratios of one run (see the module docstring)."""
+    out = {'rt_cpu': run['rt']['cpu']['rimless_simulator'] / run['ref']['cpu']['reference']}
+    if 'max' in run:
+        r, bare = run['max'], run['bare']['pub']
+        sim_per_sample = r['sim_cpu_seconds'] / r['published']
+        out.update(pipeline=r['received_rate'] / run['raw']['rate'],
+                   sim_cpu=sim_per_sample / (bare['cpu'] / bare['sent']),
+                   sim_us=sim_per_sample * 1e6, bare_us=bare['cpu'] / bare['sent'] * 1e6,
+                   loop_us=run['raw']['pub']['cpu'] / run['raw']['pub']['sent'] * 1e6,
+                   lost=r['lost'])
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--raw-pub', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--raw-sub', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--ref-pub', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--bare-pub', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--bare-burst', type=int, default=10, help=argparse.SUPPRESS)
     parser.add_argument('--duration', type=float, default=DURATION)
-    parser.add_argument('--burst', type=int, action='append', default=None,
-                        help='burst_limit values to measure (default: the parameter default)')
+    parser.add_argument('--runs', type=int, default=3, help='runs of every case (3)')
+    parser.add_argument('--burst', type=int, default=None,
+                        help='burst_limit (default: the parameter default)')
     parser.add_argument('--real-time-only', action='store_true',
                         help='skip the raw pair and the max-speed cases')
     args = parser.parse_args()
@@ -327,52 +433,85 @@ def main():
         return raw_subscriber(args.duration)
     if args.ref_pub:
         return reference_publisher(args.duration)
+    if args.bare_pub:
+        return bare_publisher(args.duration, args.bare_burst)
     from rimless_ros.ros.parameters import SPECS
-    load_before = os.getloadavg()[0]
-    raw = None if args.real_time_only else measure_raw(args.duration)
-    b = Bench()
-    try:
-        rows = [] if args.real_time_only else [
-            (burst, measure_pipeline_max(b, args.duration, burst))
-            for burst in (args.burst or [SPECS['burst_limit'].default])]
-        rt = measure_real_time(b, args.duration)
-        ref = measure_reference(b, args.duration)
-    finally:
-        b.close()
-    load_after = os.getloadavg()[0]
-    print(f'load average (1 min; {os.cpu_count()} cores): {load_before:.2f} before, '
-          f'{load_after:.2f} after')
-    if raw is not None:
-        print_max(raw, rows)
-    print()
-    print('real time (publish_rate 200 Hz, real_time_factor 1); reference = a plain 200 Hz '
-          'rclpy timer publisher stamped at publish (the floor of the measurement):')
-    print('| source | samples/s | sim CPU | analyzer CPU | jitter std [ms] | jitter p99 [ms] | '
-          'jitter max [ms] | drift over run [ms] |')
-    print('|---|---|---|---|---|---|---|---|')
-    for name, r in (('simulator', rt), ('reference', ref)):
-        cpu = r.get('cpu', {})
-        sim_cpu = f'{cpu["rimless_simulator"]:.1%}' if cpu else '-'
-        ana_cpu = f'{cpu["rimless_analyzer"]:.1%}' if cpu else '-'
-        print(f'| {name} | {r["rate"]:.1f} | {sim_cpu} | {ana_cpu} | '
-              f'{r["jitter_std_ms"]:.3f} | {r["jitter_p99_ms"]:.3f} | '
-              f'{r["jitter_max_ms"]:.3f} | {r["drift_ms"]:.2f} |')
+    burst = args.burst or SPECS['burst_limit'].default
+    print(f'{os.cpu_count()} cores; {args.runs} runs of {args.duration:g} s per case; '
+          f'burst_limit {burst}; load = 1-min load average before the case', flush=True)
+    runs = []
+    for k in range(args.runs):
+        run = one_run(args, burst)
+        runs.append(run)
+        print_run(k + 1, run)
+    print_summary([ratios(r) for r in runs])
     return 0
 
 
-def print_max(raw, rows):
-    """Print the raw pair and the max-speed table."""
-    print(f'raw rclpy JointState pub -> sub: {raw["rate"]:.0f} msg/s received')
-    print('| burst_limit | sim published [msg/s] | analyzer processed [msg/s] | ratio to raw '
-          '| received / published | energy msgs [msg/s] | impacts | lost | sim CPU '
-          '| analyzer CPU |')
-    print('|---|---|---|---|---|---|---|---|---|---|')
+def _min_median(values, fmt):
+    return f'{fmt.format(min(values))} / {fmt.format(statistics.median(values))}'
+
+
+def print_summary(rows):
+    """Print the outcome ratios, min / median over the runs."""
+    print()
+    print('| outcome (min / median over runs) | value | target |')
+    print('|---|---|---|')
+    if 'pipeline' in rows[0]:
+        print(f'| pipeline: analyzer processed / raw pair | '
+              f'{_min_median([r["pipeline"] for r in rows], "{:.2f}")} | >= 1.0, 0 lost '
+              f'(lost: {", ".join(str(r["lost"]) for r in rows)}) |')
+        print(f'| simulator CPU per sample / bare timer publisher, real_time_factor 0 | '
+              f'{_min_median([r["sim_cpu"] for r in rows], "{:.2f}")} | <= 1.3 |')
+        print(f'| (simulator / bare timer / tight publish loop [us CPU per sample]) | '
+              f'{_min_median([r["sim_us"] for r in rows], "{:.1f}")} / '
+              f'{_min_median([r["bare_us"] for r in rows], "{:.1f}")} / '
+              f'{_min_median([r["loop_us"] for r in rows], "{:.1f}")} | - |')
+    print(f'| simulator CPU / bare 200 Hz timer publisher, 200 Hz real time | '
+          f'{_min_median([r["rt_cpu"] for r in rows], "{:.2f}")} | <= 1.3 |')
+
+
+def print_run(k, run):
+    """Print one run's tables."""
+    print(f'\n### run {k}')
+    if 'max' in run:
+        raw, bare = run['raw'], run['bare']
+        print(f'raw rclpy JointState pub -> sub (load {run["load_raw"]:.2f}): '
+              f'{raw["rate"]:.0f} msg/s received; tight publish loop '
+              f'{raw["pub"]["cpu"] / raw["pub"]["sent"] * 1e6:.1f} us CPU per sample')
+        print(f'bare 1 ms timer publisher, {run["max"]["burst"]} prebuilt per tick '
+              f'(load {run["load_bare"]:.2f}): {bare["pub"]["sent"] / bare["pub"]["wall"]:.0f} '
+              f'msg/s, {bare["pub"]["cpu"] / bare["pub"]["sent"] * 1e6:.1f} us CPU per sample')
+        print_max(raw, [(run['max']['burst'], run['max'])], run['load_max'])
+    print()
+    print('real time (publish_rate 200 Hz, real_time_factor 1); reference = a plain 200 Hz '
+          'rclpy timer publisher stamped at publish (the floor of the measurement):')
+    print('| source | load | samples/s | CPU | analyzer CPU | jitter std [ms] | '
+          'jitter p99 [ms] | jitter max [ms] | drift over run [ms] |')
+    print('|---|---|---|---|---|---|---|---|---|')
+    for name, r, ld in (('simulator', run['rt'], run['load_rt']),
+                        ('reference', run['ref'], run['load_ref'])):
+        cpu = r['cpu']
+        own = cpu.get('rimless_simulator', cpu.get('reference'))
+        ana_cpu = f'{cpu["rimless_analyzer"]:.1%}' if 'rimless_analyzer' in cpu else '-'
+        print(f'| {name} | {ld:.2f} | {r["rate"]:.1f} | {own:.1%} | {ana_cpu} | '
+              f'{r["jitter_std_ms"]:.3f} | {r["jitter_p99_ms"]:.3f} | '
+              f'{r["jitter_max_ms"]:.3f} | {r["drift_ms"]:.2f} |', flush=True)
+
+
+def print_max(raw, rows, load_max):
+    """Print the max-speed table."""
+    print('| burst_limit | load | sim published [msg/s] | analyzer processed [msg/s] | '
+          'ratio to raw | received / published | energy msgs [msg/s] | impacts | lost '
+          '| sim CPU | analyzer CPU |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
     for burst, r in rows:
-        print(f'| {burst} | {r["published_rate"]:.0f} | {r["received_rate"]:.0f} | '
+        print(f'| {burst} | {load_max:.2f} | {r["published_rate"]:.0f} | '
+              f'{r["received_rate"]:.0f} | '
               f'{r["received_rate"] / raw["rate"]:.2f} | {r["received_share"]:.3f} | '
               f'{r["energy_rate"]:.0f} | {r["steps"]} | {r["lost"]} '
               f'(gaps {r["gaps"]}) | {r["cpu"]["rimless_simulator"]:.0%} | '
-              f'{r["cpu"]["rimless_analyzer"]:.0%} |')
+              f'{r["cpu"]["rimless_analyzer"]:.0%} |', flush=True)
 
 
 if __name__ == '__main__':

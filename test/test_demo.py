@@ -147,3 +147,10 @@ def test_demo_below_phi_min_ends_at_rest():
     assert 0 < last < 50
     # The analyzer has no theory to compare with: no gait exists there.
     assert all(s['theta_dot_minus_eq'] is None for s in data['segments'])
+
+
+def test_demo_terminal_statuses_are_the_simulators():
+    """The demo's copies of the terminal statuses (not imported at start-up) equal hybrid's."""
+    from rimless_ros.cli import demo
+    from rimless_ros.core import hybrid
+    assert (demo.AT_REST, demo.FLIGHT) == (hybrid.AT_REST, hybrid.FLIGHT)

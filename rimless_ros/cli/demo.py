@@ -35,10 +35,13 @@ from rimless_ros.cli.args import (CommandError, finite_float, format_table, posi
                                   print_json, UsageError)
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
 from rimless_ros.cli.progress import progress_bar
-from rimless_ros.core.hybrid import AT_REST, FLIGHT
 from rimless_ros.core.params import MODELS, ParameterError, WheelParams
-from rimless_ros.ros import topics
-from rimless_ros.ros import wire
+
+# Not imported here: rimless_ros.ros.wire/topics (through core.hybrid they pull in
+# numpy and scipy.special, ~0.5-0.8 s).  The children start first and the demo's
+# own imports run while they come up (start -> first analysed impact).
+AT_REST, FLIGHT = 'at_rest', 'flight'
+"""The terminal statuses of :mod:`rimless_ros.core.hybrid` (equal: test_demo checks)."""
 
 DISCOVERY_TIMEOUT = 30.0
 """Seconds to wait for the nodes to come up and match (discovery takes ~2.6 s)."""
@@ -238,6 +241,7 @@ class _Driver:
         from rcl_interfaces.srv import SetParametersAtomically
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
+        from rimless_ros.ros import topics
         from std_srvs.srv import SetBool, Trigger
         self.node, self.executor, self.args = node, executor, args
         self.changes = list(changes)
@@ -266,6 +270,7 @@ class _Driver:
 
     # -- callbacks ---------------------------------------------------------
     def _on_impact(self, msg: Any) -> None:
+        from rimless_ros.ros import wire
         try:
             record = wire.parse_impact(msg)
         except (wire.MessageFormatError, ValueError, OverflowError):
@@ -282,6 +287,7 @@ class _Driver:
         self.last_summary = {kv.key: kv.value for kv in msg.values}
 
     def _on_status(self, msg: Any) -> None:
+        from rimless_ros.ros import wire
         self.status = wire.parse_status(msg)
 
     def terminal(self) -> bool:
@@ -316,6 +322,7 @@ class _Driver:
 
     # -- the run -----------------------------------------------------------
     def run(self) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
+        from rimless_ros.ros import topics
         node = self.node
         # The analyzer must be subscribed before the (volatile) joint states flow.
         self._spin_until(lambda: node.count_subscribers(topics.JOINT_STATES.name) >= 1

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -72,6 +72,18 @@ def type_error(parameter: Parameter) -> Optional[str]:
     return ros_params.type_error_reason(parameter.name, spec.kind, parameter.type_.name.lower())
 
 
+def stamp_fields(times: np.ndarray) -> Tuple[List[int], List[int]]:
+    """
+    Return the (sec, nanosec) lists of the stamps ``times`` [s], all at once.
+
+    Rounds to the nearest nanosecond like :func:`wire.seconds_to_stamp_fields`
+    (the same float product, rounded half to even).
+    """
+    total = np.rint(np.asarray(times, dtype=float) * 1e9).astype(np.int64)
+    sec, nanosec = np.divmod(total, 1_000_000_000)
+    return sec.tolist(), nanosec.tolist()
+
+
 class SimulatorNode(Node):
     """The ``simulator`` node (see the module docstring)."""
 
@@ -96,6 +108,9 @@ class SimulatorNode(Node):
                                         self._values['real_time_factor'],
                                         self._values['burst_limit'])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Reused by every publish (filled in place; see _publish_samples).
+        self._js_msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+        self._clock_msg = ClockMsg()
         self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
                                              topics.JOINT_STATES.qos())
         self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos())
@@ -221,23 +236,33 @@ class SimulatorNode(Node):
             self._publish_samples(stance, times)
 
     def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
-        """Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message)."""
+        """
+        Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message).
+
+        The hot path at real_time_factor 0: publish() serialises synchronously,
+        so one message object is refilled per sample, in place (its position
+        and velocity arrays item by item: no list conversion, no setter
+        validation), with the stamps computed for the whole batch at once.
+        """
         theta, wheel, theta_dot = (np.atleast_1d(x) for x in stance.sample_joint(times))
-        # publish() serialises synchronously, so one message object can be
-        # refilled per sample (saves building a JointState per sample).
-        msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+        msg = self._js_msg
         msg.header.frame_id = self._values['frame_id']
         stamp = msg.header.stamp
+        pos, vel = msg.position, msg.velocity
         publish = self._pub_js.publish
-        for t, th, w, v in zip(times.tolist(), theta.tolist(), wheel.tolist(),
-                               theta_dot.tolist()):
-            stamp.sec, stamp.nanosec = wire.seconds_to_stamp_fields(t)
-            msg.position = [th, w]
-            msg.velocity = [v, v]
+        sec, nanosec = stamp_fields(times)
+        for s, ns, th, w, v in zip(sec, nanosec, theta.tolist(), wheel.tolist(),
+                                   theta_dot.tolist()):
+            stamp.sec = s
+            stamp.nanosec = ns
+            pos[0] = th
+            pos[1] = w
+            vel[0] = v
+            vel[1] = v
             publish(msg)
 
     def _publish_clock(self, t: float) -> None:
-        msg = ClockMsg()
+        msg = self._clock_msg
         msg.clock.sec, msg.clock.nanosec = wire.seconds_to_stamp_fields(t)
         self._pub_clock.publish(msg)
 
