@@ -21,8 +21,10 @@ depth 1000: a late or restarted analyzer gets the recent impacts) and
 Joint states.  ``/joint_states`` is taken by a :class:`JointStateReceiver`
 (a node with that one subscription, spun in a thread of its own: rclpy's
 executor costs a wait-set cycle over all of a node's entities per message);
-its callback only appends (t, theta, wheel_rotation, theta_dot) to a
-:class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock.
+its subscription is raw (serialized CDR bytes, no Python message per
+sample) and its callback only appends the bytes to a
+:class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock;
+the buffer decodes them per batch (numpy views on the simulator's layout).
 The buffer goes through the pipeline in one vectorized batch (energies, Rerun
 log) every :data:`FLUSH_PERIOD` s of wall time, when it holds
 :data:`MAX_BATCH` samples, before every status, reset and at shutdown; an
@@ -197,8 +199,11 @@ class JointStateReceiver:
         # against the publisher's, so the offered QoS (topics.py) is unchanged.
         qos = topics.JOINT_STATES.qos()
         qos.depth = MAX_BATCH
+        # raw: the callback gets the serialized bytes; no Python message per
+        # sample (JointStateBuffer decodes a whole batch at once).
         self.node.create_subscription(
-            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos)
+            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos,
+            raw=True)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
@@ -337,10 +342,10 @@ class AnalyzerNode(Node):
         if value is not None and math.isfinite(value):
             self._pubs[name].publish(Float64(data=float(value)))
 
-    def _on_joint_state(self, msg: JointState) -> None:
-        """Buffer the sample (receiver thread); the batch is analysed at the next flush."""
+    def _on_joint_state(self, data: bytes) -> None:
+        """Buffer the serialized sample (receiver thread); analysed at the next flush."""
         with self._buffer_lock:
-            self._buffer.append(msg)
+            self._buffer.append_raw(data)
             full = len(self._buffer) >= MAX_BATCH
         if full:
             self._flush_guard.trigger()
