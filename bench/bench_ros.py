@@ -463,9 +463,11 @@ def print_summary(rows):
               f'(lost: {", ".join(str(r["lost"]) for r in rows)}) |')
         print(f'| simulator CPU per sample / bare timer publisher, real_time_factor 0 | '
               f'{_min_median([r["sim_cpu"] for r in rows], "{:.2f}")} | <= 1.3 |')
-        print(f'| (simulator / bare timer / tight publish loop [us CPU per sample]) | '
-              f'{_min_median([r["sim_us"] for r in rows], "{:.1f}")} / '
-              f'{_min_median([r["bare_us"] for r in rows], "{:.1f}")} / '
+        print(f'| us CPU per sample: simulator | '
+              f'{_min_median([r["sim_us"] for r in rows], "{:.1f}")} | - |')
+        print(f'| us CPU per sample: bare timer publisher | '
+              f'{_min_median([r["bare_us"] for r in rows], "{:.1f}")} | - |')
+        print(f'| us CPU per sample: tight publish loop (no executor) | '
               f'{_min_median([r["loop_us"] for r in rows], "{:.1f}")} | - |')
     print(f'| simulator CPU / bare 200 Hz timer publisher, 200 Hz real time | '
           f'{_min_median([r["rt_cpu"] for r in rows], "{:.2f}")} | <= 1.3 |')

@@ -72,6 +72,10 @@ def type_error(parameter: Parameter) -> Optional[str]:
     return ros_params.type_error_reason(parameter.name, spec.kind, parameter.type_.name.lower())
 
 
+SCALAR_STAMPS = 4
+"""Up to this many samples per tick the stamps are converted one by one (cheaper)."""
+
+
 def stamp_fields(times: np.ndarray) -> Tuple[List[int], List[int]]:
     """
     Return the (sec, nanosec) lists of the stamps ``times`` [s], all at once.
@@ -79,6 +83,9 @@ def stamp_fields(times: np.ndarray) -> Tuple[List[int], List[int]]:
     Rounds to the nearest nanosecond like :func:`wire.seconds_to_stamp_fields`
     (the same float product, rounded half to even).
     """
+    if times.size <= SCALAR_STAMPS:  # numpy's per-call overhead exceeds the loop's
+        fields = [wire.seconds_to_stamp_fields(t) for t in times.tolist()]
+        return [f[0] for f in fields], [f[1] for f in fields]
     total = np.rint(np.asarray(times, dtype=float) * 1e9).astype(np.int64)
     sec, nanosec = np.divmod(total, 1_000_000_000)
     return sec.tolist(), nanosec.tolist()
