@@ -151,6 +151,13 @@ def test_demo_below_phi_min_ends_at_rest():
     assert all(s['theta_dot_minus_eq'] is None for s in data['segments'])
 
 
+def test_demo_terminal_statuses_are_the_simulators():
+    """The demo's copies of the terminal statuses (not imported at start-up) equal hybrid's."""
+    from rimless_ros.cli import demo
+    from rimless_ros.core import hybrid
+    assert (demo.AT_REST, demo.FLIGHT) == (hybrid.AT_REST, hybrid.FLIGHT)
+
+
 # --------------------------------------------------------------------------
 # adversarial command lines: refused before any process starts (exit 2, one line)
 # --------------------------------------------------------------------------
