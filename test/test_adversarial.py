@@ -540,3 +540,38 @@ def test_schedule_bounds_ticks_at_extreme_rates():
     assert ss.SampleSchedule(1e4, 0.0, 10).burst() == 10  # the default is untouched
     s.record_tick(1, 1e9)
     assert s.burst() >= 1
+
+
+# ---------------------------------------------------------------------------
+# a publish that DDS refuses (rmw 'cannot publish data' under load)
+# ---------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_simulator_survives_refused_publishes():
+    """Every publish of /joint_states and /rimless/impact fails: the simulator goes on, counts."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from rimless_ros.ros.simulator_node import SimulatorNode
+    context = Context()
+    rclpy.init(args=[], context=context)
+    node = SimulatorNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=0.0), Parameter('publish_rate', value=100.0)])
+
+    class Refuses:
+        def publish(self, msg):
+            raise RuntimeError('Failed to publish: cannot publish data')
+
+    try:
+        node._pub_js = node._pub_impact = Refuses()
+        steps = node._sim.step_index
+        for _ in range(5):
+            st = node._sim.stance
+            node._advance(st.t_end + 1e-9, math.floor((st.t_end + 1e-9) * 100.0))
+        assert node._sim.step_index == steps + 5  # the walk went on
+        # every refused message counted: 5 impacts and each grid sample up to the last one
+        samples = math.floor(node._sim_time * 100.0) + 1
+        assert node._publish_failures == 5 + samples
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

@@ -35,7 +35,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -116,6 +116,7 @@ class SimulatorNode(Node):
                                              ros_params.startup_theta_dot0(values))
         self._values = ros_params.validate(values)
         self._trial = 0  # resets so far: trial k runs on the terrain seeded (seed, k)
+        self._publish_failures = 0  # messages DDS refused to take (dropped, counted)
         self._sim = HybridSimulator(ros_params.wheel_params(self._values),
                                     self._values['model'], self._values['theta_dot0'],
                                     terrain=self._terrain(0))
@@ -245,7 +246,10 @@ class SimulatorNode(Node):
                 gravity=st.params.gravity, model=self._sim.model, run_id=self._run_id,
                 mass_next=nxt.mass, leg_length_next=nxt.leg_length,
                 gravity_next=nxt.gravity)
-            self._pub_impact.publish(wire.build_impact(record))
+            try:
+                self._pub_impact.publish(wire.build_impact(record))
+            except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
+                self._publish_failed(topics.IMPACT.name, exc)
             self._status_dirty = True
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
@@ -294,7 +298,26 @@ class SimulatorNode(Node):
             pos[1] = w
             vel[0] = v
             vel[1] = v
-            publish(msg)
+            try:
+                publish(msg)
+            except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
+                self._publish_failed(topics.JOINT_STATES.name, exc)
+
+    def _publish_failed(self, topic: str, exc: Exception) -> None:
+        """
+        Count a message that DDS refused and go on (the message is dropped).
+
+        rmw returns 'cannot publish data' when a reliable writer's history
+        stays full under load; the analyzer counts the missing sample (or
+        step) as loss, and the simulator never dies of it.
+        """
+        if not self.context.ok():
+            raise exc  # the requested shutdown: main() ends quietly
+        self._publish_failures += 1
+        self.get_logger().warning(
+            f'publishing on {topic} failed ({" ".join(str(exc).split())}); the message is '
+            f'dropped ({self._publish_failures} so far, publish_failures on /diagnostics)',
+            throttle_duration_sec=5.0)
 
     def _publish_clock(self, t: float) -> None:
         msg = self._clock_msg
@@ -325,7 +348,9 @@ class SimulatorNode(Node):
     def _publish_diagnostics(self) -> None:
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [wire.build_status(self._status_values())]
+        status = wire.build_status(self._status_values())
+        status.values.append(KeyValue(key='publish_failures', value=str(self._publish_failures)))
+        msg.status = [status]
         self._pub_diag.publish(msg)
         if not self._advancing():
             # Keep late /clock subscribers (use_sim_time) at the frozen time.
