@@ -88,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
 
     from rimless_ros import __version__
     from rimless_ros.ros.recorder_node import RecorderNode
+    # Imported before the loop: nothing may stand between a stop signal and
+    # ignore_stop_signals() in the finally clause below.
+    from rimless_ros.ros.shutdown import ignore_stop_signals
     bag = BagWriter(args.out, custom_data={'recorder': f'rimless record {__version__}'})
     node = None
     reason = 'interrupted'
@@ -144,7 +147,6 @@ def run(args: argparse.Namespace) -> int:
         reason = 'interrupted'
     finally:
         # A second Ctrl-C (or SIGTERM) must not cut the finalization of the bag short.
-        from rimless_ros.ros.shutdown import ignore_stop_signals
         ignore_stop_signals()
         if bar is not None:
             bar.close()

@@ -228,10 +228,14 @@ class JointStateReceiver:
                 raise
 
     def close(self) -> None:
-        """Stop the thread (at most 5 s) and destroy the node."""
+        """Stop the thread (at most 5 s each step) and destroy the node once it is idle."""
         self._executor.shutdown(timeout_sec=5.0)
         self._thread.join(timeout=5.0)
-        self.node.destroy_node()
+        if not self._thread.is_alive():
+            # Destroying a subscription that the receiver thread may still be
+            # waiting on aborts the process (rcl): a busy thread keeps its node
+            # until the process exits (it is a daemon thread).
+            self.node.destroy_node()
 
 
 class AnalyzerNode(Node):
