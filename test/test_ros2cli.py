@@ -159,7 +159,7 @@ class TestRos2Run:
         ana = ros2_tools.retry(['ros2', 'node', 'info', '/analyzer'],
                                until=lambda r: topics.ANALYSIS_SUMMARY.name in r.stdout)
         subscribers = _section(ana.stdout, 'Subscribers')
-        for spec in (topics.JOINT_STATES, topics.IMPACT, topics.STATUS):
+        for spec in (topics.JOINT_STATES, topics.IMPACT_HISTORY, topics.STATUS):
             assert f'{spec.name}: {spec.msgtype}' in subscribers, ana.describe()
         publishers = _section(ana.stdout, 'Publishers')
         for name in topics.ANALYSIS_VALUES:
@@ -185,8 +185,8 @@ class TestRos2Run:
         elif topic == topics.CLOCK.name:
             assert msg['clock']['sec'] >= 0 and 0 <= msg['clock']['nanosec'] < 10 ** 9
         elif topic == topics.IMPACT.name:
-            assert msg['name'] == list(wire.IMPACT_FIELDS)
-            values = dict(zip(msg['name'], msg['position']))
+            assert msg['name'] == list(wire.IMPACT_LABELS)
+            values = {wire.field_of_label(n): v for n, v in zip(msg['name'], msg['position'])}
             assert values['direction'] in (1.0, -1.0)
             # eq. 2.10: theta_dot+ = cos(alpha) theta_dot-, alpha of the stance that ended
             assert values['theta_dot_plus'] == pytest.approx(
@@ -426,7 +426,7 @@ def test_readme_ros2_section(ros2_tools):
                 result = ros2_tools.run(f'{script} --once', shell=True)
                 msg = parse_echo(result)
                 if words[3] == topics.IMPACT.name:
-                    assert msg['name'] == list(wire.IMPACT_FIELDS), result.describe()
+                    assert msg['name'] == list(wire.IMPACT_LABELS), result.describe()
             elif words[:2] == ['ros2', 'launch']:
                 for earlier, proc in running:  # Ctrl-C the earlier terminals first
                     nodes = proc.descendants()

@@ -20,7 +20,7 @@ def _record(**kw):
 def test_impact_round_trip_is_exact_and_labelled():
     record = _record(mass_next=2.5, leg_length_next=1.0, gravity_next=9.81)
     msg = wire.build_impact(record)
-    assert list(msg.name) == list(wire.IMPACT_FIELDS)
+    assert list(msg.name) == list(wire.IMPACT_LABELS)
     assert wire.seconds_to_stamp_fields(record.impact.time) == (
         msg.header.stamp.sec, msg.header.stamp.nanosec)
     back = wire.parse_impact(msg)
@@ -29,9 +29,35 @@ def test_impact_round_trip_is_exact_and_labelled():
     assert (back.params_next.alpha, back.params_next.phi) == (0.6, 0.12)
 
 
+def test_labels_show_units_and_integers_stay_plain():
+    """Dimensional fields carry their unit in brackets; step/run_id keep their name."""
+    labels = dict(zip(wire.IMPACT_FIELDS, wire.IMPACT_LABELS))
+    assert labels['theta_dot_minus'] == 'theta_dot_minus[rad/s]'
+    assert labels['time'] == 'time[s]' and labels['gravity_next'] == 'gravity_next[m/s^2]'
+    assert [labels[f] for f in ('step', 'run_id', 'direction', 'linear_model')] == [
+        'step', 'run_id', 'direction', 'linear_model']
+    assert all(wire.field_of_label(label) == f for f, label in labels.items())
+
+
+@pytest.mark.parametrize('optional', [True, False])
+def test_old_plain_labels_decode_the_same(optional):
+    """Records with the unit-less labels of earlier versions (old bags) still decode."""
+    record = _record(mass_next=2.5, leg_length_next=1.0, gravity_next=9.81)
+    msg = wire.build_impact(record)
+    fields = [f for f in wire.IMPACT_FIELDS
+              if optional or f not in wire.OPTIONAL_IMPACT_FIELDS]
+    msg.name = fields
+    msg.position = [wire.impact_values(record)[wire.IMPACT_FIELDS.index(f)] for f in fields]
+    back = wire.parse_impact(msg)
+    assert back.impact == record.impact and back.run_id == record.run_id
+    assert back.params_next.mass == (2.5 if optional else 1.0)
+    assert wire.values_of(msg)['theta_dot_minus'] == record.impact.theta_dot_minus
+
+
 def test_records_without_next_fields_default_to_the_current_values():
     msg = wire.build_impact(_record())
-    keep = [k for k, name in enumerate(msg.name) if name not in wire.OPTIONAL_IMPACT_FIELDS]
+    keep = [k for k, name in enumerate(msg.name)
+            if wire.field_of_label(name) not in wire.OPTIONAL_IMPACT_FIELDS]
     msg.name = [msg.name[k] for k in keep]
     msg.position = [msg.position[k] for k in keep]
     back = wire.parse_impact(msg)

@@ -24,9 +24,12 @@ When a change takes effect (``ParamSpec.takes_effect``):
   parameters (an impact map uses the alpha of the stance that ends, eq. 2.10);
 * ``next reset``: model, theta_dot0 (they define a run's initial condition);
 * ``immediately``: publish_rate, real_time_factor, burst_limit, max_steps, frame_id;
-* ``start-up``: read once.  Such a parameter is declared read-only
-  (``ParamSpec.read_only``), except start_paused, whose later changes are
-  accepted and ignored.
+* ``start-up``: read once (start_paused).  Such a parameter is declared
+  read-only (``ParamSpec.read_only``): ``ros2 param set`` is refused.
+
+Integers given for double parameters (``ros2 param set /simulator alpha 1``,
+``-p mass:=1``) are converted to doubles (:func:`as_declared_type`), so
+``ros2 param get`` shows ``1.0``.
 """
 
 from __future__ import annotations
@@ -82,8 +85,18 @@ class ParamSpec:
         if self.read_only is None:
             object.__setattr__(self, 'read_only', self.takes_effect == 'start-up')
 
-    def descriptor(self) -> Any:
-        """Return the rcl_interfaces/ParameterDescriptor (static typing)."""
+    def descriptor(self, with_ranges: bool = True) -> Any:
+        """
+        Return the rcl_interfaces/ParameterDescriptor (static typing).
+
+        ``with_ranges`` False leaves ``floating_point_range``/``integer_range``
+        empty (the range is still stated in ``additional_constraints``): the
+        simulator checks every range itself (:func:`validate`), because rclpy
+        checks a descriptor range before the node's callback and its reason
+        ("Parameter alpha out of range Min: 0.0, Max: 1.5707963267948966, value:
+        2.0") neither says that the interval is open nor states the combined
+        rule of phi with alpha.
+        """
         from rcl_interfaces.msg import (FloatingPointRange, IntegerRange,
                                         ParameterDescriptor, ParameterType)
         types = {'double': ParameterType.PARAMETER_DOUBLE,
@@ -98,22 +111,30 @@ class ParamSpec:
             name=self.name, type=types[self.kind], description=text,
             additional_constraints=self.constraints, read_only=bool(self.read_only),
             dynamic_typing=False)
-        if self.float_range is not None:
+        if with_ranges and self.float_range is not None:
             d.floating_point_range = [FloatingPointRange(
                 from_value=float(self.float_range[0]), to_value=float(self.float_range[1]),
                 step=0.0)]
-        if self.int_range is not None:
+        if with_ranges and self.int_range is not None:
             d.integer_range = [IntegerRange(from_value=int(self.int_range[0]),
                                             to_value=int(self.int_range[1]), step=1)]
         return d
 
 
+FORMING_CONDITION = ('a gait needs the forming condition phi_min(alpha, model) < phi < '
+                     'phi_max(alpha) (phi_min: rimless_ros.core.theory.phi_min, '
+                     'sec. VI; phi_max: lift-off, the leg force vanishes at theta^-); a '
+                     'slope outside is accepted with a warning on /rosout')
+"""The forming condition in words (descriptions of alpha and phi)."""
+
+
 SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('alpha', 'double', DEFAULT_ALPHA, 'rad',
-              'angle between adjacent legs alpha (paper Fig. 1)',
+              'angle between adjacent legs alpha (paper Fig. 1); ' + FORMING_CONDITION,
               'open interval (0, pi/2); together with phi: |phi| < pi/2 - alpha/2',
               'next impact', float_range=(0.0, math.pi / 2.0), default_text='pi/6'),
-    ParamSpec('phi', 'double', DEFAULT_PHI, 'rad', 'slope angle phi, positive downhill',
+    ParamSpec('phi', 'double', DEFAULT_PHI, 'rad',
+              'slope angle phi, positive downhill; ' + FORMING_CONDITION,
               '|phi| < pi/2 - alpha/2 (impact posture above the ground)',
               'next impact', float_range=(-math.pi / 2.0, math.pi / 2.0)),
     ParamSpec('mass', 'double', 1.0, 'kg', 'point mass m at the hub', '> 0, finite',
@@ -150,8 +171,8 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               '>= 0', 'immediately', int_range=(0, 2 ** 62)),
     ParamSpec('start_paused', 'bool', False, '',
               'start paused (resume with ~/pause false), e.g. to let subscribers of the '
-              'volatile /joint_states connect before a fast run; later changes are accepted '
-              'and ignored', 'true | false', 'start-up', read_only=False),
+              'volatile /joint_states connect before a fast run', 'true | false',
+              'start-up'),
     ParamSpec('frame_id', 'string', '', '', 'header.frame_id of /joint_states',
               'any string', 'immediately'),
 )
@@ -167,18 +188,49 @@ SPECS: Dict[str, ParamSpec] = {p.name: p for p in SIMULATOR_PARAMETERS}
 WHEEL_FIELDS = ('alpha', 'phi', 'mass', 'leg_length', 'gravity')
 
 
+RANGE_PHRASES: Dict[str, str] = {
+    'alpha': 'in (0, pi/2) rad',
+    'phi': 'with |phi| < pi/2 - alpha/2 rad',
+    'mass': 'in (0, inf) kg',
+    'leg_length': 'in (0, inf) m',
+    'gravity': 'in (0, inf) m/s^2',
+    'model': 'one of ' + ' | '.join(MODELS),
+    'theta_dot0': 'in [0, inf) rad/s',
+    'publish_rate': f'in (0, {MAX_PUBLISH_RATE:g}] Hz of sim time',
+    'real_time_factor': f'in [0, {MAX_REAL_TIME_FACTOR:g}] (0 = as fast as possible)',
+    'burst_limit': f'in [1, {MAX_BURST_LIMIT}]',
+    'max_steps': 'in [0, 2**62] (0 = unlimited)',
+    'start_paused': 'true or false',
+    'frame_id': 'any string',
+}
+"""Parameter -> its valid range as it reads after "NAME must be (a TYPE) ..."."""
+
+
 def describe_range(name: str, values: Mapping[str, Any]) -> str:
-    """Return the valid range of parameter ``name`` in words (given the other values)."""
+    """Return the valid range of parameter ``name`` as a phrase (given the other values)."""
     if name == 'phi':
         alpha = values.get('alpha')
         try:
             limit = phi_limit(float(alpha))
-            return f'|phi| < pi/2 - alpha/2 = {limit:.6f} rad (alpha = {alpha!r})'
+            return f'with |phi| < pi/2 - alpha/2 = {limit:.6f} rad (alpha = {alpha!r} rad)'
         except (TypeError, ValueError):
-            return SPECS['phi'].constraints
-    spec = SPECS[name]
-    unit = f' {spec.unit}' if spec.unit and spec.unit != '-' else ''
-    return f'{spec.constraints}{unit}'
+            pass
+    return RANGE_PHRASES.get(name, SPECS[name].constraints if name in SPECS else '')
+
+
+def as_declared_type(name: str, value: Any) -> Any:
+    """
+    Return ``value`` converted to the declared type of parameter ``name``, if lossless.
+
+    An integer for a double parameter becomes the double (``alpha 1`` -> 1.0),
+    as a ROS user expects; everything else is returned unchanged (and
+    checked by :func:`type_error_reason`/:func:`validate`).
+    """
+    spec = SPECS.get(name)
+    if (spec is not None and spec.kind == 'double' and isinstance(value, int)
+            and not isinstance(value, bool) and abs(value) <= 2 ** 53):
+        return float(value)
+    return value
 
 
 def validate(values: Mapping[str, Any]) -> Dict[str, Any]:
@@ -196,8 +248,9 @@ def validate(values: Mapping[str, Any]) -> Dict[str, Any]:
         if name in out:
             try:
                 out[name] = check_finite(name, out[name])
-            except ParameterError as exc:
-                raise ParameterError(f'{exc}; valid: {describe_range(name, out)}') from None
+            except ParameterError:
+                raise ParameterError(f'{name} must be a finite number '
+                                     f'{describe_range(name, out)}, got {out[name]!r}') from None
     wheel_params(out)
     out['model'] = check_model(out['model'])
     try:
@@ -234,11 +287,28 @@ def startup_theta_dot0(values: Mapping[str, Any]) -> float:
     return default_theta_dot0(wheel_params(values), check_model(values['model']))
 
 
-def type_error_reason(name: str, expected: str, got: str) -> str:
-    """Return a clear reason for a value of the wrong ROS type (keeps rclpy's prefix)."""
+ARTICLES = {'double': 'a double', 'integer': 'an integer', 'string': 'a string',
+            'bool': 'a bool'}
+
+
+def type_error_reason(name: str, expected: str, got: str, value: Any = None) -> str:
+    """
+    Return the one-sentence reason for a value of the wrong ROS type ``got``.
+
+    Names the parameter, the expected type with its range, the value given
+    and, for a double given to an integer parameter, what to write instead.
+    """
     spec = SPECS.get(name)
-    rule = f'; valid: {spec.kind} {describe_range(name, {})}' if spec else ''
-    return f'Wrong parameter type for {name!r}: expected {expected}, got {got}{rule}'
+    rule = f' {describe_range(name, {})}' if spec else ''
+    given = f'the {got} {value!r}' if value is not None else f'a {got}'
+    hint = ''
+    if expected == 'integer' and isinstance(value, float) and math.isfinite(value):
+        hint = f'; write {math.floor(value)} or {math.ceil(value)}'
+        if value == int(value):
+            hint = f'; write {int(value)}'
+    elif expected == 'bool':
+        hint = '; write true or false'
+    return f'{name} must be {ARTICLES.get(expected, expected)}{rule}, got {given}{hint}'
 
 
 # ------------------------------------------------------------------ generated files

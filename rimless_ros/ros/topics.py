@@ -4,7 +4,13 @@ The topics of the rimless graph, with their message types and QoS: the one table
 Every publisher and subscriber of the package (simulator, analyzer, demo,
 recorder, replay, tests) takes its topic name, type and QoS from here; the
 table is documented in docs/ros.md (REP 2003 QoS for sensor and clock data,
-transient_local for the impact history and the latched status).
+transient_local for the impact history and the latched "latest" topics).
+
+A late joiner sees the present (issue 11): every topic a user echoes offers its
+latest value at once (latched, depth 1: ``/rimless/impact``, ``/rimless/status``,
+the per-impact analysis values) or is published at >= 1 Hz.  The lossless impact
+history a restarted analyzer recovers from is a topic of its own,
+``/rimless/impact/history``.
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ class TopicSpec:
     msgtype: str
     depth: int = 10
     transient_local: bool = False
+    reader_depth: int = 0
+    """Depth of this package's subscriptions (0 = ``depth``): a latched depth-1 topic
+    is read with a deeper queue, so that a slow callback drops no message."""
 
     def qos(self) -> Any:
         """Return the rclpy QoSProfile: reliable, keep_last(depth), volatile or latched."""
@@ -37,6 +46,12 @@ class TopicSpec:
                       else DurabilityPolicy.VOLATILE)
         return QoSProfile(depth=self.depth, history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+    def reader_qos(self) -> Any:
+        """Return the QoSProfile of a subscription: :meth:`qos` with ``reader_depth``."""
+        qos = self.qos()
+        qos.depth = self.reader_depth or self.depth
+        return qos
 
 
 MSG_JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -53,9 +68,16 @@ subscriber that stalls for up to depth / rate (1 s at 100 Hz) loses no sample.""
 CLOCK = TopicSpec('/clock', MSG_CLOCK, depth=10)
 """Simulation time (``use_sim_time`` of the analyzer)."""
 
-IMPACT = TopicSpec('/rimless/impact', MSG_JOINT_STATE, depth=1000, transient_local=True)
-"""One labelled record per impact (docs/ros.md); the transient_local history lets a
-restarted analyzer recover its estimates."""
+IMPACT = TopicSpec('/rimless/impact', MSG_JOINT_STATE, depth=1, transient_local=True,
+                   reader_depth=1000)
+"""One labelled record per impact (docs/ros.md), latched depth 1: a late subscriber
+(``ros2 topic echo --once``) gets the current run's latest impact, then every new one."""
+
+IMPACT_HISTORY = TopicSpec('/rimless/impact/history', MSG_JOINT_STATE, depth=1000,
+                           transient_local=True)
+"""The same records as the lossless history of the run (transient_local, depth 1000,
+a new publisher at every reset): the analyzer's input, so that a restarted analyzer
+recovers its estimates; a late subscriber gets the run's last 1000 impacts, oldest first."""
 
 STATUS = TopicSpec('/rimless/status', MSG_DIAGNOSTIC_STATUS, depth=1, transient_local=True)
 """The simulator's latched status (walking / at_rest / flight / paused, parameters)."""
@@ -74,16 +96,29 @@ ANALYSIS_VALUES: Tuple[str, ...] = (
     'energy_linearized', 'energy_kinetic')
 """std_msgs/Float64 topics ``ANALYSIS_PREFIX + name`` of the analyzer."""
 
+PER_IMPACT_VALUES: Tuple[str, ...] = ANALYSIS_VALUES[:6]
+"""The analysis values published once per impact (the others per joint-state batch)."""
+
+GAINS: Tuple[str, ...] = ('r_bar', 'q_bar', 'eigenvalue')
+"""The gain estimates: re-published at every impact with the last estimate (held)."""
+
 ANALYSIS: Dict[str, TopicSpec] = {
-    name: TopicSpec(ANALYSIS_PREFIX + name, MSG_FLOAT64, depth=10) for name in ANALYSIS_VALUES}
-"""Value name -> spec of the analyzer's Float64 outputs (reliable, keep_last 10)."""
+    name: (TopicSpec(ANALYSIS_PREFIX + name, MSG_FLOAT64, depth=1, transient_local=True,
+                     reader_depth=10) if name in PER_IMPACT_VALUES
+           else TopicSpec(ANALYSIS_PREFIX + name, MSG_FLOAT64, depth=10))
+    for name in ANALYSIS_VALUES}
+"""Value name -> spec of the analyzer's Float64 outputs: the per-impact values latched
+(reliable, transient_local, depth 1: a late subscriber gets the last one at once), the
+energies (published at ``energy_publish_rate``) reliable, volatile, keep_last 10."""
 
 ANALYSIS_SUMMARY = TopicSpec(ANALYSIS_PREFIX + 'summary', MSG_DIAGNOSTIC_STATUS, depth=10)
 """The analyzer's summary (theory next to the estimates)."""
 
-SIMULATOR_TOPICS: Tuple[TopicSpec, ...] = (JOINT_STATES, CLOCK, IMPACT, STATUS, DIAGNOSTICS,
-                                           PARAMETER_EVENTS)
-"""What ``rimless record`` records by default (plus ``ANALYSIS_PREFIX*``)."""
+SIMULATOR_TOPICS: Tuple[TopicSpec, ...] = (JOINT_STATES, CLOCK, IMPACT, IMPACT_HISTORY, STATUS,
+                                           DIAGNOSTICS, PARAMETER_EVENTS)
+"""What ``rimless record`` records by default (plus ``ANALYSIS_PREFIX*``): both impact
+topics, so that ``ros2 bag play`` feeds an analyzer (which reads the history) and a bag
+of a recorder started mid-run holds the run's history up to 1000 impacts back."""
 
 BY_NAME: Dict[str, TopicSpec] = {spec.name: spec for spec in SIMULATOR_TOPICS}
 """Topic name -> spec, for the recorder and replay."""

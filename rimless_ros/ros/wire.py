@@ -3,9 +3,11 @@ Wire format of the rimless topics, shared by the nodes, the recorder and replay.
 
 Only standard message types are used, so ``ros2 topic echo`` works without
 building this package.  The impact record is a ``sensor_msgs/JointState``
-used as a labelled vector: ``name`` holds the field labels of
-:data:`IMPACT_FIELDS` and ``position`` the values; ``header.stamp`` is the
-impact time (sim time).
+used as a labelled vector: ``name`` holds the labels :data:`IMPACT_LABELS`
+(the field names of :data:`IMPACT_FIELDS` with their unit in brackets, e.g.
+``theta_dot_minus[rad/s]``) and ``position`` the values; ``header.stamp`` is
+the impact time (sim time).  The readers strip the unit (:func:`field_of_label`),
+so records with the plain labels of earlier versions (old bags) decode the same.
 
 The parsing functions use duck typing (attributes ``name``, ``position``,
 ``velocity``, ``header.stamp.sec/nanosec``, ``values[].key/value``), so they
@@ -36,6 +38,19 @@ Labels (``name``) and order of the values (``position``) of ``/rimless/impact``.
 ``mass``/``leg_length``/``gravity`` (like ``alpha``/``phi``) are those of the
 stance that ended, the ``*_next`` ones those of the stance that begins.
 """
+
+IMPACT_UNITS: Dict[str, str] = {
+    'time': 's', 'theta_minus': 'rad', 'theta_dot_minus': 'rad/s', 'theta_plus': 'rad',
+    'theta_dot_plus': 'rad/s', 'period': 's', 'alpha': 'rad', 'phi': 'rad',
+    'alpha_next': 'rad', 'phi_next': 'rad', 'mass': 'kg', 'leg_length': 'm',
+    'gravity': 'm/s^2', 'mass_next': 'kg', 'leg_length_next': 'm', 'gravity_next': 'm/s^2'}
+"""Unit of each dimensional field.  The others are integers carried exactly as float64
+(``step``, ``run_id`` < 2**31, ``direction`` +1/-1, ``linear_model`` 1/0): their labels
+have no unit, and ``ros2 topic echo`` prints them as ``42.0``."""
+
+IMPACT_LABELS: Tuple[str, ...] = tuple(
+    f'{f}[{IMPACT_UNITS[f]}]' if f in IMPACT_UNITS else f for f in IMPACT_FIELDS)
+"""``name`` of ``/rimless/impact``: the fields of :data:`IMPACT_FIELDS` with their units."""
 
 OPTIONAL_IMPACT_FIELDS = ('mass_next', 'leg_length_next', 'gravity_next')
 """Fields a reader may miss (records written before they existed): default = current."""
@@ -84,6 +99,11 @@ def _or(value: Optional[float], default: float) -> float:
     return default if value is None else value
 
 
+def field_of_label(label: str) -> str:
+    """Return the field name of an impact label: ``'theta_dot_minus[rad/s]'`` -> the name."""
+    return label.split('[', 1)[0]
+
+
 def impact_values(record: ImpactRecord) -> Tuple[float, ...]:
     """Return the ``position`` vector of an impact message, in :data:`IMPACT_FIELDS` order."""
     i = record.impact
@@ -100,8 +120,8 @@ class MessageFormatError(ValueError):
 
 
 def parse_impact(msg: Any) -> ImpactRecord:
-    """Decode a ``/rimless/impact`` JointState (rclpy or rosbags message)."""
-    names = list(msg.name)
+    """Decode a ``/rimless/impact`` JointState (rclpy or rosbags message; any label set)."""
+    names = [field_of_label(str(n)) for n in msg.name]
     values = list(msg.position)
     if len(names) != len(values):
         raise MessageFormatError(
@@ -185,7 +205,7 @@ def build_impact(record: ImpactRecord) -> Any:
     msg = JointState()
     msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_fields(
         record.impact.time)
-    msg.name = list(IMPACT_FIELDS)
+    msg.name = list(IMPACT_LABELS)
     msg.position = list(impact_values(record))
     return msg
 
@@ -227,5 +247,6 @@ def kv_text(value: Any) -> str:
 
 
 def values_of(msg: Any, fields: Sequence[str] = IMPACT_FIELDS) -> Dict[str, float]:
-    """Name -> value of a labelled JointState (for display and tests)."""
-    return dict(zip(msg.name, msg.position))
+    """Field name (unit stripped) -> value of a labelled JointState (display and tests)."""
+    values = {field_of_label(str(n)): v for n, v in zip(msg.name, msg.position)}
+    return {f: values[f] for f in fields if f in values}
