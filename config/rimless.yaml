@@ -15,7 +15,7 @@ simulator:
     real_time_factor: 1.0             # [0, 1e+06]
     burst_limit: 10                   # [messages] [1, 100000]
     max_steps: 0                      # [impacts] >= 0
-    start_paused: false               # true | false
+    start_paused: false               # true | false; read-only
     frame_id: ''                      # any string
 analyzer:
   ros__parameters:

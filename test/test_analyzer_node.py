@@ -54,8 +54,8 @@ class Harness:
         from std_msgs.msg import Float64
         self.tn = ros_helpers.TestNode('analyzer_test')
         node = self.tn.node
-        self.impact_pub = node.create_publisher(JointState, topics.IMPACT.name,
-                                                topics.IMPACT.qos())
+        self.impact_pub = node.create_publisher(JointState, topics.IMPACT_HISTORY.name,
+                                                topics.IMPACT_HISTORY.qos())
         self.status_pub = node.create_publisher(DiagnosticStatus, topics.STATUS.name,
                                                 topics.STATUS.qos())
         self.joint_pub = node.create_publisher(JointState, topics.JOINT_STATES.name,
@@ -83,7 +83,8 @@ class Harness:
         node = self.tn.node
 
         def matched():
-            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(topics.IMPACT.name)}
+            subs = {i.node_name
+                    for i in node.get_subscriptions_info_by_topic(topics.IMPACT_HISTORY.name)}
             pubs = {i.node_name for t in ('summary', 'r_bar', 'energy_kinetic')
                     for i in node.get_publishers_info_by_topic(topics.ANALYSIS_PREFIX + t)}
             return node_name in subs and node_name in pubs

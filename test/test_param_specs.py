@@ -196,10 +196,10 @@ def test_descriptors_carry_type_range_and_read_only(node):
 
 
 def test_read_only_is_what_the_nodes_declare():
-    """Read once at start-up = read-only, except start_paused (accepted and ignored later)."""
+    """Read once at start-up = read-only (start_paused, the analyzer's rerun*)."""
     read_only = {n: {s.name for s in specs if s.read_only}
                  for n, specs in ros_params.node_parameters().items()}
-    assert read_only == {'simulator': set(),
+    assert read_only == {'simulator': {'start_paused'},
                          'analyzer': {'rerun', 'rerun_path', 'rerun_url'}}
 
 

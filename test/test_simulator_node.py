@@ -38,9 +38,9 @@ class Listener:
         self.status = []
         n = t.node
         self.subs = [
-            n.create_subscription(JointState, topics.IMPACT.name,
+            n.create_subscription(JointState, topics.IMPACT_HISTORY.name,
                                   lambda m: self.impacts.append(wire.parse_impact(m)),
-                                  topics.IMPACT.qos()),
+                                  topics.IMPACT_HISTORY.qos()),
             n.create_subscription(JointState, topics.JOINT_STATES.name,
                                   lambda m: self.joint_states.append(wire.parse_joint_state(m)),
                                   topics.JOINT_STATES.qos()),

@@ -1,8 +1,8 @@
 """
 ROS 2 analyzer node (``rimless_analyzer``, default node name ``analyzer``): thin glue.
 
-Subscribes ``/joint_states``, ``/rimless/impact`` (reliable, transient_local,
-depth 1000: a late or restarted analyzer gets the recent impacts) and
+Subscribes ``/joint_states``, ``/rimless/impact/history`` (reliable,
+transient_local, depth 1000: a late or restarted analyzer gets the run's impacts) and
 ``/rimless/status`` (transient_local); runs them through
 :class:`rimless_ros.core.pipeline.AnalysisPipeline` (all physics lives in
 :mod:`rimless_ros.core.step_analysis`) and publishes std_msgs/Float64 on
@@ -10,8 +10,11 @@ depth 1000: a late or restarted analyzer gets the recent impacts) and
 
 * per impact: ``step_period`` [s], ``step_error_minus``/``step_error_plus``
   [rad/s] (when the model has a gait), ``r_bar``, ``q_bar``, ``eigenvalue``
-  [-] (only when an estimate exists: the fixed-point estimate, else the
-  theory-free secant);
+  [-] (the fixed-point estimate, else the theory-free secant; once the errors
+  of a converged gait are below the noise floor, the segment's last estimate
+  is re-published at every impact: :class:`rimless_ros.ros.events.GainHold`);
+  these per-impact topics are latched (depth 1): a late subscriber gets the
+  last value at once;
 * ``energy_linearized`` E(x) (eq. 3.03) and ``energy_kinetic`` K (eq. 3.005)
   [J] of the latest joint-state sample, at most ``energy_publish_rate`` times
   per wall second (0 = one message per sample; see "Joint states" below);
@@ -66,6 +69,7 @@ from rclpy.executors import (ExternalShutdownException, ShutdownException,
 from rclpy.node import Node
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
+from rimless_ros.ros import events
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire as rm
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
@@ -253,8 +257,9 @@ class AnalyzerNode(Node):
         # A flush as soon as MAX_BATCH samples are buffered, run by this node's executor.
         self._flush_guard = self.create_guard_condition(self._flush)
         self._receiver = JointStateReceiver(self, self._on_joint_state)
-        self.create_subscription(JointState, topics.IMPACT.name, self._on_impact,
-                                 topics.IMPACT.qos())
+        self._gains = events.GainHold()
+        self.create_subscription(JointState, topics.IMPACT_HISTORY.name, self._on_impact,
+                                 topics.IMPACT_HISTORY.reader_qos())
         self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
                                  topics.STATUS.qos())
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -393,7 +398,7 @@ class AnalyzerNode(Node):
             record = rm.parse_impact(msg)
         except rm.MessageFormatError as exc:
             self._malformed_impacts += 1
-            self.get_logger().warning(f'ignoring a malformed {topics.IMPACT.name}: {exc}',
+            self.get_logger().warning(f'ignoring a malformed {topics.IMPACT_HISTORY.name}: {exc}',
                                       throttle_duration_sec=5.0)
             return
         # The samples of the stance this impact ends first, the later ones
@@ -408,10 +413,13 @@ class AnalyzerNode(Node):
         self._publish('step_period', result.period)
         self._publish('step_error_minus', result.step_error_minus)
         self._publish('step_error_plus', result.step_error_plus)
-        self._publish('r_bar', _first(result.r_bar_est, result.r_bar_secant))
-        self._publish('q_bar', _first(result.q_bar_est, result.q_bar_secant))
-        self._publish('eigenvalue', _first(result.eigenvalue_est,
-                                           result.eigenvalue_secant))
+        segment = (result.run_id, result.segment)
+        self._publish('r_bar', self._gains.update(
+            segment, 'r_bar', _first(result.r_bar_est, result.r_bar_secant)))
+        self._publish('q_bar', self._gains.update(
+            segment, 'q_bar', _first(result.q_bar_est, result.q_bar_secant)))
+        self._publish('eigenvalue', self._gains.update(
+            segment, 'eigenvalue', _first(result.eigenvalue_est, result.eigenvalue_secant)))
         status = DiagnosticStatus()
         status.level = DiagnosticStatus.OK if result.direction == 'forward' and (
             result.theta_dot_minus_eq is not None) else DiagnosticStatus.WARN
@@ -439,6 +447,7 @@ class AnalyzerNode(Node):
         n = self._pipeline.impacts
         segments = self._pipeline.analyzer.segments
         self._pipeline.reset()
+        self._gains.clear()
         self._last_summary = None
         response.success = True
         response.message = f'analysis cleared ({n} impacts, {segments} segments)'

@@ -95,14 +95,25 @@ def forming_condition_warning(alpha: float, phi: float, model: str) -> Optional[
     return None
 
 
+FORMING_CONDITION = ('a gait needs the forming condition phi_min(alpha, model) < phi < '
+                     'phi_max(alpha) (phi_min: impact losses = the slope\'s energy gain, '
+                     'rimless_ros.core.theory.phi_min; phi_max: the leg force vanishes at '
+                     'theta^-, lift-off, theory.phi_max); a slope outside is accepted with a '
+                     'warning on /rosout')
+"""The forming condition in words (the simulator's descriptors of alpha and phi)."""
+
+
 def forming_condition_text(alpha: float, model: str) -> str:
-    """Return 'phi_min = ..., phi_max = ... rad at alpha = ...' for a descriptor."""
-    return (f'at alpha = {alpha:.6g} rad ({model}): phi_min = '
+    """Return :data:`FORMING_CONDITION` with phi_min and phi_max at ``alpha``, for a descriptor."""
+    return (f'{FORMING_CONDITION}; at alpha = {alpha:.6g} rad ({model}): phi_min = '
             f'{theory.phi_min(alpha, model):.6g} rad, phi_max = {theory.phi_max(alpha):.6g} rad')
 
 
 def _value_text(value: Any, unit: str) -> str:
-    text = f'{value:.6g}' if isinstance(value, float) else repr(value)
+    """Return ``value`` with its unit: a short float exactly (1.0, 0.55), else 6 digits."""
+    text = repr(value)
+    if isinstance(value, float) and len(text) > 10:
+        text = f'{value:.6g}'
     return f'{text} {unit}' if unit and unit != '-' else text
 
 
@@ -117,10 +128,10 @@ def requested_text(changes: Sequence[Tuple[str, Any, Any, str]], takes_effect: s
     what = ', '.join(f'{n} = {_value_text(new, u)} (was {_value_text(old, u)})'
                      for n, old, new, u in changes)
     if takes_effect == 'next impact':
-        return f'{what}: requested at impact {step}, takes effect at impact {step + 1}'
+        return f'{what}: requested after impact {step}, takes effect at impact {step + 1}'
     if takes_effect == 'next reset':
-        return f'{what}: requested at impact {step}, takes effect at the next reset'
-    return f'{what}: in effect from impact {step}'
+        return f'{what}: requested after impact {step}, takes effect at the next reset'
+    return f'{what}: in effect now, after impact {step}'
 
 
 def taking_effect_text(values: Mapping[str, float]) -> Optional[str]:

@@ -121,20 +121,12 @@ class ParamSpec:
         return d
 
 
-FORMING_CONDITION = ('a gait needs the forming condition phi_min(alpha, model) < phi < '
-                     'phi_max(alpha) (phi_min: rimless_ros.core.theory.phi_min, '
-                     'sec. VI; phi_max: lift-off, the leg force vanishes at theta^-); a '
-                     'slope outside is accepted with a warning on /rosout')
-"""The forming condition in words (descriptions of alpha and phi)."""
-
-
 SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('alpha', 'double', DEFAULT_ALPHA, 'rad',
-              'angle between adjacent legs alpha (paper Fig. 1); ' + FORMING_CONDITION,
+              'angle between adjacent legs alpha (paper Fig. 1)',
               'open interval (0, pi/2); together with phi: |phi| < pi/2 - alpha/2',
               'next impact', float_range=(0.0, math.pi / 2.0), default_text='pi/6'),
-    ParamSpec('phi', 'double', DEFAULT_PHI, 'rad',
-              'slope angle phi, positive downhill; ' + FORMING_CONDITION,
+    ParamSpec('phi', 'double', DEFAULT_PHI, 'rad', 'slope angle phi, positive downhill',
               '|phi| < pi/2 - alpha/2 (impact posture above the ground)',
               'next impact', float_range=(-math.pi / 2.0, math.pi / 2.0)),
     ParamSpec('mass', 'double', 1.0, 'kg', 'point mass m at the hub', '> 0, finite',

@@ -13,13 +13,19 @@ Thin glue over :class:`rimless_ros.core.hybrid.HybridSimulator` (no physics here
   (:meth:`Stance.sample`, vectorised) and published on ``/joint_states``
   (stamp = sim time) and ``/clock``;
 * when sim time passes the end of the stance, ``HybridSimulator.step()`` is
-  called and the impact is published on ``/rimless/impact``;
+  called and the impact is published on ``/rimless/impact`` (latched latest)
+  and ``/rimless/impact/history`` (the run's lossless history, a new
+  publisher per run);
 * ``/rimless/status`` (latched) at start, on every status change, parameter
   change, reset and pause; ``/diagnostics`` at 1 Hz.
 
 Parameters and when changes take effect: :mod:`rimless_ros.ros.parameters` and
-``docs/ros.md``; they are typed by :func:`type_error` (a value of another ROS
-type is rejected with a reason naming the parameter and its range).  Services:
+``docs/ros.md``; they are typed by :func:`type_error` (an integer for a double is
+converted first; a value of another ROS type is rejected with a reason naming the
+parameter and its range).  /rosout (:mod:`rimless_ros.ros.events`): every state
+change (walking, paused, resumed, at_rest, flight, stopped, reset), every accepted
+parameter change and the impact it takes effect at, and a warning for a slope
+outside the forming condition phi_min < phi < phi_max.  Services:
 ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool).  The node is the
 clock source: its timers use the steady clock whatever ``use_sim_time`` says.
 """
@@ -42,6 +48,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rimless_ros.core.hybrid import HybridSimulator
 from rimless_ros.core.params import ParameterError
+from rimless_ros.ros import events
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
@@ -69,7 +76,17 @@ def type_error(parameter: Parameter) -> Optional[str]:
     spec = ros_params.SPECS.get(parameter.name)
     if spec is None or parameter.type_ == ROS_TYPES[spec.kind]:
         return None
-    return ros_params.type_error_reason(parameter.name, spec.kind, parameter.type_.name.lower())
+    return ros_params.type_error_reason(parameter.name, spec.kind, parameter.type_.name.lower(),
+                                        parameter.value)
+
+
+def as_declared_type(parameters: List[Parameter]) -> List[Parameter]:
+    """Pre-set callback: an integer for a double parameter becomes that double (1 -> 1.0)."""
+    out = []
+    for p in parameters:
+        value = ros_params.as_declared_type(p.name, p.value)
+        out.append(p if value is p.value else Parameter(p.name, Parameter.Type.DOUBLE, value))
+    return out
 
 
 class SimulatorNode(Node):
@@ -101,6 +118,7 @@ class SimulatorNode(Node):
         self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos())
         self._pub_impact = self.create_publisher(JointState, topics.IMPACT.name,
                                                  topics.IMPACT.qos())
+        self._pub_history: Any = None  # a new one per run (_start_run)
         self._pub_status = self.create_publisher(DiagnosticStatus, topics.STATUS.name,
                                                  topics.STATUS.qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
@@ -110,7 +128,10 @@ class SimulatorNode(Node):
         self._paused = bool(self._values['start_paused'])
         self._status_dirty = False
         self._stopped_reason: Optional[str] = None
+        self._state: Optional[str] = None  # the state last logged (events.run_state)
+        self._describe_forming_condition()
         self._start_run()
+        self.add_pre_set_parameters_callback(as_declared_type)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(self._schedule.tick_period(), self._tick,
                                         clock=self._steady)
@@ -118,27 +139,54 @@ class SimulatorNode(Node):
                                              clock=self._steady)
         self.get_logger().info(
             f'simulating alpha={self._values["alpha"]:g} rad phi={self._values["phi"]:g} '
-            f'rad model={self._values["model"]} run_id={self._run_id}')
+            f'rad model={self._values["model"]} run_id={self._run_id}'
+            + (' (paused: resume with ~/pause false)' if self._paused else ''))
+        self._warn_forming_condition()
 
     def _declare(self, spec: ros_params.ParamSpec, default: Any) -> Any:
         """Declare one parameter (typed by :func:`type_error`); return its start-up value."""
-        descriptor = spec.descriptor()
+        descriptor = spec.descriptor(with_ranges=False)  # validate() checks the ranges
         descriptor.dynamic_typing = True
         try:
             parameter = self.declare_parameter(spec.name, default, descriptor)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            # Out of the descriptor's range (rclpy's reason names the value, min and max).
-            rule = ros_params.describe_range(spec.name, {})
-            raise ParameterError(f'{exc}; valid: {rule}') from None
+            raise ParameterError(f'{spec.name}: {exc}') from None
+        value = ros_params.as_declared_type(spec.name, parameter.value)
+        if value is not parameter.value:
+            # -p mass:=1: stored as the double 1.0 (what `ros2 param get` shows).
+            self.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE, value)])
+            parameter = self.get_parameter(spec.name)
         reason = type_error(parameter)
         if reason is not None:
             raise ParameterError(reason)
         return parameter.value
 
+    def _describe_forming_condition(self) -> None:
+        """Add phi_min and phi_max at the start-up alpha to the descriptors of alpha, phi."""
+        bounds = events.forming_condition_text(self._values['alpha'], self._values['model'])
+        for name in ('alpha', 'phi'):
+            descriptor = ros_params.SPECS[name].descriptor(with_ranges=False)
+            descriptor.dynamic_typing = True
+            descriptor.description += f'; {bounds} (start-up values)'
+            self.set_descriptor(name, descriptor)
+
+    def _warn_forming_condition(self) -> None:
+        """Warn on /rosout when the requested (alpha, phi) lies outside the forming condition."""
+        v = self._values
+        text = events.forming_condition_warning(v['alpha'], v['phi'], v['model'])
+        if text is not None:
+            self.get_logger().warning(text + ' (accepted)')
+
     # ----------------------------------------------------------------- runs
     def _start_run(self) -> None:
-        """Begin a run at t = 0 (start or reset); new run_id."""
+        """Begin a run at t = 0 (start or reset); new run_id and impact history."""
         self._run_id = wire.new_run_id()
+        # A new history publisher per run: a late or restarted analyzer gets this
+        # run's impacts only (transient_local delivers the publisher's own history).
+        if self._pub_history is not None:
+            self.destroy_publisher(self._pub_history)
+        self._pub_history = self.create_publisher(JointState, topics.IMPACT_HISTORY.name,
+                                                  topics.IMPACT_HISTORY.qos())
         self._run_theta_dot0 = self._sim.stance.theta_dot0
         self._sim_time = 0.0
         self._schedule.restart()
@@ -201,7 +249,10 @@ class SimulatorNode(Node):
                 gravity=st.params.gravity, model=self._sim.model, run_id=self._run_id,
                 mass_next=nxt.mass, leg_length_next=nxt.leg_length,
                 gravity_next=nxt.gravity)
-            self._pub_impact.publish(wire.build_impact(record))
+            msg = wire.build_impact(record)
+            self._pub_impact.publish(msg)
+            self._pub_history.publish(msg)
+            self._log_taking_effect(msg)
             self._status_dirty = True
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
@@ -257,7 +308,44 @@ class SimulatorNode(Node):
                 'pending_phi': pending.phi if pending else None}
 
     def _publish_status(self) -> None:
-        self._pub_status.publish(wire.build_status(self._status_values()))
+        values = self._status_values()
+        self._pub_status.publish(wire.build_status(values))
+        self._log_state(values)
+
+    # -------------------------------------------------------------- /rosout
+    def _log_state(self, values: Dict[str, Any]) -> None:
+        """Log a change of the state (walking, paused, at_rest, flight, stopped)."""
+        state = events.run_state(values['status'], self._paused, bool(self._stopped_reason))
+        old, self._state = self._state, state
+        if old is None or old == state:
+            return  # start-up and reset say so themselves
+        text = events.state_change_text(old, state, values['step'], values['time'],
+                                        values['reason'])
+        if events.is_warning(state):
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _log_taking_effect(self, msg: Any) -> None:
+        """Log the parameters an impact switches to (requested earlier), if any."""
+        text = events.taking_effect_text(wire.values_of(msg))
+        if text is not None:
+            self.get_logger().info(text)
+
+    def _log_requested(self, old: Dict[str, Any], new: Dict[str, Any]) -> None:
+        """Log accepted parameter changes and when they take effect."""
+        by_effect: Dict[str, List[Any]] = {}
+        for spec in ros_params.SIMULATOR_PARAMETERS:
+            if old[spec.name] != new[spec.name]:
+                by_effect.setdefault(spec.takes_effect, []).append(
+                    (spec.name, old[spec.name], new[spec.name], spec.unit))
+        for takes_effect, changes in by_effect.items():
+            if takes_effect == 'next impact' and self._sim.done:
+                takes_effect = 'next reset'  # the run has ended: no next impact
+            self.get_logger().info(
+                events.requested_text(changes, takes_effect, self._sim.step_index))
+        if any(old[k] != new[k] for k in ('alpha', 'phi', 'model')):
+            self._warn_forming_condition()
 
     def _publish_diagnostics(self) -> None:
         msg = DiagnosticArray()
@@ -274,9 +362,14 @@ class SimulatorNode(Node):
         v = self._values
         self._sim.reset(params=ros_params.wheel_params(v), theta_dot0=v['theta_dot0'],
                         model=v['model'])
+        self._state = None  # the reset line below tells the new state
         self._start_run()
         response.success = True
         response.message = f'reset: run_id {self._run_id}'
+        self.get_logger().info(
+            f'{response.message} at t = 0: {self._state}, alpha = {v["alpha"]:.6g} rad, '
+            f'phi = {v["phi"]:.6g} rad, model {v["model"]}, '
+            f'theta_dot0 = {self._run_theta_dot0:.6g} rad/s')
         return response
 
     def _on_pause(self, request: Any, response: Any) -> Any:
@@ -320,6 +413,7 @@ class SimulatorNode(Node):
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         old, self._values = self._values, candidate
+        self._log_requested(old, candidate)
         if any(old[k] != candidate[k] for k in ros_params.WHEEL_FIELDS):
             self._sim.request_params(ros_params.wheel_params(candidate))
         schedule = self._schedule
