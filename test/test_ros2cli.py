@@ -241,9 +241,9 @@ class TestRos2Run:
             if spec.unit and spec.unit != '-':
                 assert f'[{spec.unit}]' in block, block
             assert f'Additional constraints: {spec.constraints}' in block, block
-            if spec.float_range is not None:
-                assert f'Min value: {float(spec.float_range[0])!r}' in block, block
-                assert f'Max value: {float(spec.float_range[1])!r}' in block, block
+            # The simulator checks every range itself (one-sentence reasons):
+            # no descriptor range, which rclpy would check first (parameters.py).
+            assert 'Min value' not in block, block
 
     def test_param_get_and_dump(self, ros2_tools):
         """``ros2 param get``/``dump`` give the params file's values; theta_dot0 its default."""
@@ -285,7 +285,9 @@ class TestRos2Run:
         ('alpha', 'abc', ['alpha', 'string', 'double']),
         ('alpha', '0.0', ['alpha', '0.0', 'pi/2']),
         ('phi', '1.4', ['phi', '1.4', 'pi/2 - alpha/2']),
-        ('mass', '-1.0', ['mass', '-1.0', '> 0']),
+        ('mass', '-1.0', ['mass', '-1.0', '(0, inf) kg']),
+        ('alpha', 'true', ['alpha', 'bool', 'double']),
+        ('burst_limit', '2.5', ['burst_limit', 'integer', '2.5', 'write 2 or 3']),
         ('burst_limit', '0', ['burst_limit', '0', '1']),
         ('model', 'walking', ['model', 'walking', 'nonlinear', 'linear']),
         ('publish_rate', '0.0', ['publish_rate', '0.0']),

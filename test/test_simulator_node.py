@@ -187,7 +187,7 @@ def test_atomic_change_takes_effect_at_next_impact():
 
 BAD_CHANGES = [
     {'alpha': math.nan}, {'alpha': math.inf}, {'alpha': -math.inf}, {'alpha': 0.0},
-    {'alpha': 2.0}, {'alpha': -0.1}, {'alpha': 'abc'}, {'alpha': 1},
+    {'alpha': 2.0}, {'alpha': -0.1}, {'alpha': 'abc'}, {'alpha': 2}, {'burst_limit': 2.5},
     {'phi': 1.4}, {'phi': math.nan}, {'phi': -1.4},
     {'mass': 0.0}, {'mass': -1.0}, {'mass': math.inf}, {'leg_length': math.nan},
     {'gravity': -9.81}, {'model': 'quadratic'}, {'model': 1.0}, {'theta_dot0': -1.0},
@@ -226,6 +226,22 @@ def test_bad_values_are_rejected_and_nothing_changes():
     for r in lis.impacts:
         assert (r.impact.alpha, r.impact.phi, r.impact.alpha_next) == (ALPHA0, PHI0, ALPHA0)
         assert r.mass == 1.0
+
+
+def test_integers_for_doubles_are_stored_as_doubles():
+    """-p mass:=2 and a set of gravity 10: accepted as the doubles 2.0 and 10.0 (issue 11)."""
+    with _sim({'mass': 2, 'start_paused': True}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        for atomically in (False, True):
+            [result] = set_parameters(t, 'simulator', {'gravity': 10}, atomically=atomically)
+            assert result.successful, result.reason
+        got = get_parameters(t, 'simulator', ['mass', 'gravity'])
+        assert got == {'mass': 2.0, 'gravity': 10.0}
+        assert all(type(v) is float for v in got.values()), got
+        [result] = set_parameters(t, 'simulator', {'start_paused': False})
+        assert not result.successful and 'read-only' in result.reason, result.reason
+        assert proc.poll() is None, proc.output()
 
 
 def test_reset_and_pause():
