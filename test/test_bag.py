@@ -115,6 +115,9 @@ def sim_messages(params: WheelParams, steps: int, rate: float, run_id: int = 424
         record = wire.ImpactRecord(impact=impact, mass=params.mass,
                                    leg_length=params.leg_length, gravity=params.gravity,
                                    model=model_name, run_id=run_id)
+        # The unit-less labels of the records before issue 11 (wire.IMPACT_FIELDS), not
+        # today's wire.IMPACT_LABELS: these bags are the compatibility test for old bags
+        # (the live recordings below have the new labels).
         msg = JointState(header=header(impact.time), name=list(wire.IMPACT_FIELDS),
                          position=np.array(wire.impact_values(record), dtype=float),
                          velocity=np.array([], dtype=float), effort=np.array([], dtype=float))
@@ -191,7 +194,7 @@ def test_synthetic_bag_reads_with_rosbags(synthetic: Dict[str, Any]) -> None:
         assert types == {t: bag_io.TOPIC_SPECS[t].msgtype for t in expected}
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
         assert qos[topics.IMPACT.name][0].durability == QosDurability.TRANSIENT_LOCAL
-        assert qos[topics.IMPACT.name][0].depth == 1000
+        assert qos[topics.IMPACT.name][0].depth == topics.IMPACT.depth == 1  # latched latest
         assert qos[topics.JOINT_STATES.name][0].durability == QosDurability.VOLATILE
         counts: Dict[str, int] = {}
         last = -1
@@ -660,7 +663,7 @@ def _check_recorded(bag: Path, steps: int) -> List[int]:
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == topics.IMPACT.name:
+            if conn.topic == topics.IMPACT_HISTORY.name:  # the lossless stream
                 impact_steps.append(wire.parse_impact(msg).impact.step)
     return impact_steps
 

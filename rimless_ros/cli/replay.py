@@ -27,7 +27,21 @@ from rimless_ros.ros import wire
 
 
 REPLAY_TOPICS = (topics.JOINT_STATES.name, topics.IMPACT.name, topics.STATUS.name)
-"""Topics replay decodes and feeds to the pipeline."""
+"""Topics replay decodes and feeds to the pipeline (the impacts: see :func:`impact_topic`)."""
+
+
+def impact_topic(contents: BagContents) -> str:
+    """
+    Return the bag's impact topic: ``/rimless/impact/history`` if recorded, else the latest.
+
+    The history is the lossless stream from the run's first impact (also for a
+    recorder started mid-run); bags of earlier versions have ``/rimless/impact``
+    only, which then had the history's depth 1000.
+    """
+    history = contents.topics.get(topics.IMPACT_HISTORY.name, ('', 0))
+    if history[0] in ('', topics.MSG_JOINT_STATE) and history[1] > 0:
+        return topics.IMPACT_HISTORY.name
+    return topics.IMPACT.name
 
 REQUIRED_TOPIC = topics.IMPACT.name
 """The analysis needs the impacts (the return map of sec. IV); joint states are optional."""
@@ -107,9 +121,11 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
         contents = reader.contents
         topics_in_bag = {t: ty for t, (ty, _) in contents.topics.items()}
         _require_impacts(path, contents)
-        wanted = [t for t in REPLAY_TOPICS
+        impacts_topic = impact_topic(contents)
+        replayed = tuple(impacts_topic if t == topics.IMPACT.name else t for t in REPLAY_TOPICS)
+        wanted = [t for t in replayed
                   if contents.topics.get(t, ('', 0))[0] in ('', TOPIC_SPECS[t].msgtype)]
-        for topic in REPLAY_TOPICS:
+        for topic in replayed:
             if topic not in wanted and topic in contents.topics:
                 contents.warnings.append(
                     f'ignoring {topic}: type {contents.topics[topic][0]}, expected '
@@ -135,7 +151,7 @@ def replay_bag(path: str, sink: Any = None, pipeline: Any = None,
                     if sample is not None:
                         n_joint += 1
                         pipeline.on_joint_state(*sample)
-                elif item.topic == topics.IMPACT.name:
+                elif item.topic == impacts_topic:
                     record = wire.parse_impact(item.msg)
                     n_impacts += 1
                     step = record.impact.step

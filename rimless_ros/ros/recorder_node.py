@@ -177,7 +177,11 @@ class RecorderNode(Node):
         if self.done:
             return
         self.bag.write(topic, data)
-        if topic == topics.IMPACT.name:
+        # Impacts are counted on the history (from the run's first impact) when it is
+        # recorded, else on the latest topic: each impact once.
+        counted = (topics.IMPACT_HISTORY.name if topics.IMPACT_HISTORY.name in self._recorded
+                   else topics.IMPACT.name)
+        if topic == counted:
             self.impacts += 1
             if self.steps is not None and self.impacts >= self.steps:
                 self.done = True
