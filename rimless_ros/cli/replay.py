@@ -43,6 +43,7 @@ def impact_topic(contents: BagContents) -> str:
         return topics.IMPACT_HISTORY.name
     return topics.IMPACT.name
 
+
 REQUIRED_TOPIC = topics.IMPACT.name
 """The analysis needs the impacts (the return map of sec. IV); joint states are optional."""
 

@@ -96,7 +96,7 @@ def forming_condition_warning(alpha: float, phi: float, model: str) -> Optional[
 
 
 FORMING_CONDITION = ('a gait needs the forming condition phi_min(alpha, model) < phi < '
-                     'phi_max(alpha) (phi_min: impact losses = the slope\'s energy gain, '
+                     'phi_max(alpha) (phi_min: impact losses = energy gain on the slope, '
                      'rimless_ros.core.theory.phi_min; phi_max: the leg force vanishes at '
                      'theta^-, lift-off, theory.phi_max); a slope outside is accepted with a '
                      'warning on /rosout')
