@@ -44,6 +44,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import psutil
 import pytest
+import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 SETUP_OVERRIDE = 'RIMLESS_ROS2CLI_SETUP'
@@ -503,3 +504,56 @@ def assert_stopped_cleanly(proc: Background, node_pids: Sequence[int], what: str
         assert word not in output, f'{what}: {word!r} in the output\n{output}'
     assert not alive, f'{what}: node processes {alive} still alive\n{output}'
     assert not left, f'{what}: processes left in the group: {left}\n{output}'
+
+
+LATE_JOINER_SECONDS = 1.0
+"""Issue 11: ``ros2 topic echo --once`` answers within a second (after subscribing)."""
+ATTEMPTS = 3
+"""Tries of a 1 s echo: only a try that prints nothing is repeated (discovery under load)."""
+LOG_WARN = 30
+"""rcl_interfaces/msg/Log level WARN."""
+
+
+def echo_within(tools: Ros2Tools, topic: str,
+                seconds: float = LATE_JOINER_SECONDS) -> Optional[Dict]:
+    """
+    Return the first message of ``ros2 topic echo --once --timeout SECONDS`` (or None).
+
+    The echo's timer starts once it has created its subscription (type and QoS from
+    the daemon, which has seen the publishers), so ``SECONDS`` is the late joiner's wait.
+    """
+    for _ in range(ATTEMPTS):
+        result = tools.ros2('topic', 'echo', '--once', '--timeout', f'{seconds:g}', topic)
+        assert result.returncode == 0, result.describe()
+        msg = first_message(result.stdout)
+        if msg is not None:
+            return msg
+    return None
+
+
+def rosout_records(proc: Background) -> List[Tuple[int, str]]:
+    """Return (level, msg) of every /rosout record a ``ros2 topic echo`` printed so far."""
+    records = []
+    for doc in proc.output().split('\n---\n'):
+        try:
+            msg = yaml.safe_load(doc)
+        except yaml.YAMLError:
+            continue
+        if isinstance(msg, dict) and 'msg' in msg:
+            records.append((msg['level'], str(msg['msg'])))
+    return records
+
+
+def wait_record(proc: Background, predicate: Callable[[int, str], bool], after: int,
+                what: str, timeout: float = 15.0) -> Tuple[int, str]:
+    """Wait for a /rosout record past index ``after`` that satisfies ``predicate``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        records = rosout_records(proc)
+        found = [r for r in records[after:] if predicate(*r)]
+        if found:
+            return found[0]
+        if time.monotonic() > deadline:
+            raise AssertionError(f'no /rosout record of the simulator {what} within '
+                                 f'{timeout:g} s; got {records[after:]}')
+        time.sleep(0.2)

@@ -28,6 +28,9 @@ def test_state_change_texts_name_the_state_and_the_impact():
     text = events.state_change_text('walking', 'flight', 3, 1.25, 'lift-off at theta = 0.3')
     assert text.startswith('flight at impact 3') and 'lift-off' in text
     assert events.is_warning('flight') and not events.is_warning('at_rest')
+    assert events.pause_text(True, WALKING, 5, 2.0) == 'paused at impact 5 (t = 2 s)'
+    assert events.pause_text(False, WALKING, 5, 2.0) == 'resumed at impact 5 (t = 2 s): walking'
+    assert 'the run is at_rest' in events.pause_text(True, AT_REST, 5, 2.0)
 
 
 @pytest.mark.parametrize('model', ['nonlinear', 'linear'])

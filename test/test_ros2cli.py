@@ -7,8 +7,13 @@ of the README's ROS 2 section run literally; ``ros2 run`` of both nodes with the
 params file; ``ros2 node list/info``; ``ros2 topic list -t``, ``echo --once`` on every
 topic of ``rimless_ros/ros/topics.py`` and ``hz``; ``ros2 param describe/get/set/dump/load``
 including rejected values; ``ros2 service list/call`` of reset and pause; ``ros2 launch``
-with arguments stopped by ``kill -INT``.  What issue 11 asks to change is tested in
-``test_ros2cli_pending.py``.
+with arguments stopped by ``kill -INT``.  Issue 11's user-facing behaviour (the class
+``TestIssue11``): a late joiner sees the present (``echo --once`` within 1 s: the
+latest impact after a reset, the gains in a converged gait); /rosout tells the story
+(state and parameter changes, forming-condition warnings); integers for doubles;
+read-only ``start_paused``; ``describe`` names phi_min and phi_max.  A terminal's Ctrl-C
+of ``ros2 launch`` is in ``test_ros2cli_pending.py`` until the nodes' shutdown guard
+lands.
 
 Every wait is a retry of a command or a wait for output, with a timeout, never a fixed
 sleep (the graph queries can miss nodes during discovery).
@@ -21,13 +26,16 @@ import shlex
 import time
 
 import pytest
+from rimless_ros.core import theory
+from rimless_ros.core.step_analysis import REL_FLOOR
 from rimless_ros.ros import analyzer_node
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
-from ros2cli_env import (assert_stopped_cleanly, echo_once, first_message,
-                         NODE_OF_EXECUTABLE, param_get, parse_echo, REPO, ros2_tools, Ros2Tools,
-                         start_launch, wait_node, wait_status)
+from ros2cli_env import (assert_stopped_cleanly, DISCOVERY_TIMEOUT, echo_once, echo_within,
+                         first_message, LATE_JOINER_SECONDS, LOG_WARN, NODE_OF_EXECUTABLE,
+                         param_get, parse_echo, REPO, ros2_tools, Ros2Tools, rosout_records,
+                         start_launch, status, wait_node, wait_record, wait_status)
 import yaml
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -38,6 +46,8 @@ CONFIG = REPO / 'config' / 'rimless.yaml'
 README = REPO / 'README.md'
 SIM_CONFIG = yaml.safe_load(CONFIG.read_text())['simulator']['ros__parameters']
 ALPHA = SIM_CONFIG['alpha']
+PHI = SIM_CONFIG['phi']
+MODEL = SIM_CONFIG['model']
 
 GAINS = ('r_bar', 'q_bar', 'eigenvalue')
 ECHO_TOPICS = {spec.name: spec.msgtype for spec in topics.SIMULATOR_TOPICS
@@ -92,8 +102,7 @@ def echoes(ros2_tools, graph):
     """
     ``ros2 topic echo --once`` on every topic at once, started right after a reset.
 
-    Today the gain topics fall silent once the gait has converged (issue 11; see
-    test_ros2cli_pending.py), so the echoes start in the transient after a reset.
+    (The gains in a converged gait: ``TestIssue11.test_gain_echo_in_converged_gait``.)
     """
     ros2_tools.retry(['ros2', 'topic', 'list'],
                      until=lambda r: set(ECHO_TOPICS) <= set(r.stdout.split()))
@@ -159,8 +168,13 @@ class TestRos2Run:
         ana = ros2_tools.retry(['ros2', 'node', 'info', '/analyzer'],
                                until=lambda r: topics.ANALYSIS_SUMMARY.name in r.stdout)
         subscribers = _section(ana.stdout, 'Subscribers')
-        for spec in (topics.JOINT_STATES, topics.IMPACT_HISTORY, topics.STATUS):
+        for spec in (topics.IMPACT_HISTORY, topics.STATUS):
             assert f'{spec.name}: {spec.msgtype}' in subscribers, ana.describe()
+        # /joint_states: the analyzer's receiver node (a thread of its own, analyzer_node.py)
+        receiver = ros2_tools.retry(['ros2', 'node', 'info', '/analyzer_joint_states'],
+                                    until=lambda r: topics.JOINT_STATES.name in r.stdout)
+        assert (f'{topics.JOINT_STATES.name}: {topics.JOINT_STATES.msgtype}'
+                in _section(receiver.stdout, 'Subscribers')), receiver.describe()
         publishers = _section(ana.stdout, 'Publishers')
         for name in topics.ANALYSIS_VALUES:
             assert f'{topics.ANALYSIS_PREFIX}{name}: {topics.MSG_FLOAT64}' in publishers
@@ -184,7 +198,7 @@ class TestRos2Run:
             assert len(msg['position']) == 2 and len(msg['velocity']) == 2
         elif topic == topics.CLOCK.name:
             assert msg['clock']['sec'] >= 0 and 0 <= msg['clock']['nanosec'] < 10 ** 9
-        elif topic == topics.IMPACT.name:
+        elif topic in (topics.IMPACT.name, topics.IMPACT_HISTORY.name):
             assert msg['name'] == list(wire.IMPACT_LABELS)
             values = {wire.field_of_label(n): v for n, v in zip(msg['name'], msg['position'])}
             assert values['direction'] in (1.0, -1.0)
@@ -378,6 +392,10 @@ class TestRos2Run:
 # README and launch
 # ---------------------------------------------------------------------------
 
+SHELL_ENV = ('export ', 'unset ')
+"""README lines that set the environment of the later commands (run as their prefix)."""
+
+
 def readme_ros2_commands():
     """Return the command lines of the README's ROS 2 section (```bash blocks)."""
     text = README.read_text()
@@ -406,17 +424,17 @@ def test_readme_ros2_section(ros2_tools):
 
     Only what cannot run as written is changed: ``ros2 run`` and ``ros2 launch`` run in
     the background until the later commands are done (stopped by Ctrl-C resp.
-    ``kill -INT``), ``ros2 topic echo`` gets ``--once``.  The ``export`` lines apply to
-    every later command, as in one shell.
+    ``kill -INT``), ``ros2 topic echo`` gets ``--once``.  The ``export`` and ``unset``
+    lines apply to every later command, as in one shell.
     """
     commands = readme_ros2_commands()
     assert any(c.startswith('ros2 run ') for c in commands), commands
-    exports = [c for c in commands if c.startswith('export ')]
+    exports = [c for c in commands if c.startswith(SHELL_ENV)]
     prefix = '; '.join(exports) or 'true'
     running = []
     try:
         for command in commands:
-            if command.startswith('export '):
+            if command.startswith(SHELL_ENV):
                 continue
             words = shlex.split(command)
             script = f'{prefix}; exec {command}'
@@ -455,6 +473,179 @@ def test_readme_ros2_section(ros2_tools):
     finally:
         for _, proc in running:
             proc.kill()
+
+
+# ----------------------------------------------------------------------- issue 11
+
+def test_startup_integer_for_double(ros2_tools):
+    """``-p mass:=1`` at start-up: accepted as 1.0, or an exit-2 line saying to write 1.0."""
+    proc = ros2_tools.start('ros2', 'run', 'rimless_ros', 'rimless_simulator', '--ros-args',
+                            '-r', '__node:=simulator_integer', '-p', 'mass:=1',
+                            '-p', 'start_paused:=true', name='sim-int')
+    try:
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT
+        while proc.proc.poll() is None and time.monotonic() < deadline:
+            result = ros2_tools.ros2('param', 'get', '/simulator_integer', 'mass')
+            if 'value is:' in result.stdout:
+                assert result.stdout.split('value is:', 1)[0].strip() == 'Double'
+                assert result.stdout.split('value is:', 1)[1].strip() == '1.0'
+                return
+        raise AssertionError(f'-p mass:=1 did not start (exit {proc.proc.poll()}):\n'
+                             f'{proc.output()}')
+    finally:
+        proc.kill()
+
+
+@pytest.fixture(scope='class')
+def rosout(ros2_tools, graph):
+    """
+    ``ros2 topic echo /rosout`` of the simulator's records, running for the class.
+
+    Today the simulator logs nothing after start-up, so the echo's subscription is
+    confirmed in the graph (``ros2 node info`` of its node), not by a record.
+    """
+    proc = ros2_tools.start('ros2', 'topic', 'echo', '--full-length', '-n', 'rosout_probe',
+                            '/rosout', 'rcl_interfaces/msg/Log',
+                            '--filter', "m.name == 'simulator'", name='rosout')
+    try:
+        ros2_tools.retry(['ros2', 'node', 'info', '/rosout_probe'],
+                         until=lambda r: re.search(r'Subscribers:\n(\s+/\S+: .*\n)*'
+                                                   r'\s+/rosout: rcl_interfaces/msg/Log',
+                                                   r.stdout))
+        yield proc
+    finally:
+        proc.kill()
+
+
+@pytest.mark.usefixtures('graph')
+class TestIssue11:
+    """One ``ros2 run`` graph for the late-joiner, /rosout and parameter tests."""
+
+    def test_impact_echo_after_reset_is_latest(self, ros2_tools):
+        """
+        After a reset, ``echo --once /rimless/impact`` prints this run's latest impact.
+
+        The simulator is paused a few impacts into the new run, so "latest" is exact:
+        the impact of the status's step.  (Today the echo gets the transient_local
+        history, oldest first: a record of the previous run or several steps old.)
+        """
+        reset = ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
+        match = re.search(r'run_id (\d+)', reset.stdout)
+        assert match, reset.describe()
+        run_id = int(match.group(1))
+        wait_status(ros2_tools, lambda s: s['run_id'] == str(run_id) and int(s['step']) >= 6)
+        try:
+            pause = ros2_tools.ros2('service', 'call', '/simulator/pause',
+                                    'std_srvs/srv/SetBool', '{data: true}')
+            assert "message='paused'" in pause.stdout, pause.describe()
+            latest = wait_status(ros2_tools, lambda s: s['paused'] == 'True')
+            msg = echo_within(ros2_tools, topics.IMPACT.name)
+        finally:
+            ros2_tools.ros2('service', 'call', '/simulator/pause', 'std_srvs/srv/SetBool',
+                            '{data: false}')
+        assert msg is not None, f'no impact within {LATE_JOINER_SECONDS:g} s'
+        values = dict(zip(msg['name'], msg['position']))
+        assert (values['run_id'], values['step']) == (run_id, int(latest['step'])), (
+            f'impact of run {values["run_id"]:.0f} step {values["step"]:.0f}; the latest is '
+            f'run {run_id} step {latest["step"]} (paused)')
+
+    @pytest.mark.parametrize('gain', GAINS)
+    def test_gain_echo_in_converged_gait(self, ros2_tools, gain):
+        """In a converged gait ``echo --once /rimless/analysis/<gain>`` answers in 1 s."""
+        # Errors shrink by about the eigenvalue cos^2(alpha) per step (linearised map,
+        # eq. 2.10 and Q-bar ~ cos alpha); from a start error below 1 (relative) they are
+        # under the analyzer's noise floor after n steps; wait for 3 n (margin for the
+        # nonlinear model), at 20x real time, then watch the gait at real time.
+        n = math.ceil(math.log(REL_FLOOR) / math.log(math.cos(ALPHA) ** 2))
+        try:
+            _set(ros2_tools, '/simulator', 'real_time_factor', '20.0')
+            wait_status(ros2_tools, lambda s: int(s['step']) >= 3 * n, timeout=120.0)
+        finally:
+            _set(ros2_tools, '/simulator', 'real_time_factor', '1.0')
+        assert float(param_get(ros2_tools, '/simulator', 'real_time_factor')) == 1.0
+        assert status(ros2_tools)['status'] == 'walking'
+        msg = echo_within(ros2_tools, topics.ANALYSIS_PREFIX + gain)
+        assert msg is not None, (f'{topics.ANALYSIS_PREFIX}{gain}: nothing within '
+                                 f'{LATE_JOINER_SECONDS:g} s in the converged gait')
+        assert math.isfinite(msg['data'])
+        if gain == 'r_bar':
+            assert msg['data'] == pytest.approx(math.cos(ALPHA), abs=1e-6)
+
+    def test_integer_for_double_parameter(self, ros2_tools):
+        """``ros2 param set /simulator alpha 1``: accepted as 1.0, or says to write 1.0."""
+        result = _set(ros2_tools, '/simulator', 'alpha', '1')
+        try:
+            assert 'Set parameter successful' in result.stdout, result.describe()
+            assert param_get(ros2_tools, '/simulator', 'alpha') == '1.0'
+        finally:
+            _set(ros2_tools, '/simulator', 'alpha', repr(ALPHA))
+            # phi < phi_min(1.0): the wheel may have come to rest; a new run for the rest
+            ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
+        assert float(param_get(ros2_tools, '/simulator', 'alpha')) == ALPHA
+        wait_status(ros2_tools, lambda s: s['status'] == 'walking' and float(s['alpha']) == ALPHA)
+
+    def test_start_paused_is_read_only(self, ros2_tools):
+        """start_paused is read at start-up only: read-only in describe, set rejected."""
+        describe = ros2_tools.ros2('param', 'describe', '/simulator', 'start_paused')
+        assert 'Read only: true' in describe.stdout, describe.describe()
+        result = _set(ros2_tools, '/simulator', 'start_paused', 'true')
+        assert 'Setting parameter failed' in result.stderr, result.describe()
+        assert param_get(ros2_tools, '/simulator', 'start_paused') == 'False'
+
+    @pytest.mark.parametrize('name', ['alpha', 'phi'])
+    def test_describe_states_forming_bounds(self, ros2_tools, name):
+        """``ros2 param describe`` of alpha and phi names phi_min and phi_max."""
+        result = ros2_tools.ros2('param', 'describe', '/simulator', name)
+        assert result.returncode == 0, result.describe()
+        for bound in ('phi_min', 'phi_max'):
+            assert bound in result.stdout, f'{bound} not in:\n{result.stdout}'
+
+    def test_rosout_tells_the_story(self, ros2_tools, rosout):
+        """/rosout: parameter change at impact N, pause, resume, reset (with its run_id)."""
+        start = len(rosout_records(rosout))
+        try:
+            result = _set(ros2_tools, '/simulator', 'alpha', '0.55')
+            assert 'Set parameter successful' in result.stdout, result.describe()
+            level, text = wait_record(
+                rosout, lambda lv, m: 'alpha' in m and '0.55' in m
+                and re.search(r'\b(impact|step)\D{0,3}\d+', m), start,
+                'saying alpha = 0.55 took effect at impact N')
+            mark = len(rosout_records(rosout))
+            ros2_tools.ros2('service', 'call', '/simulator/pause', 'std_srvs/srv/SetBool',
+                            '{data: true}')
+            wait_record(rosout, lambda lv, m: 'paused' in m.lower(), mark, 'about the pause')
+            mark = len(rosout_records(rosout))
+            ros2_tools.ros2('service', 'call', '/simulator/pause', 'std_srvs/srv/SetBool',
+                            '{data: false}')
+            wait_record(rosout, lambda lv, m: re.search(r'resum|running', m.lower()), mark,
+                        'about resuming')
+            mark = len(rosout_records(rosout))
+            reset = ros2_tools.ros2('service', 'call', '/simulator/reset',
+                                    'std_srvs/srv/Trigger')
+            run_id = re.search(r'run_id (\d+)', reset.stdout).group(1)
+            wait_record(rosout, lambda lv, m: 'reset' in m.lower() and run_id in m, mark,
+                        f'about the reset to run_id {run_id}')
+        finally:
+            _set(ros2_tools, '/simulator', 'alpha', repr(ALPHA))
+
+    @pytest.mark.parametrize('bound', ['phi_max', 'phi_min'])
+    def test_rosout_warns_outside_forming_condition(self, ros2_tools, rosout, bound):
+        """A slope beyond phi_max (lift-off) or below phi_min: a WARN naming the bound."""
+        limit = theory.phi_max(ALPHA) if bound == 'phi_max' else theory.phi_min(ALPHA, MODEL)
+        phi = 2.0 * limit if bound == 'phi_max' else 0.5 * limit
+        mark = len(rosout_records(rosout))
+        try:
+            result = _set(ros2_tools, '/simulator', 'phi', repr(phi))
+            assert 'Set parameter successful' in result.stdout, result.describe()
+            wait_record(rosout, lambda lv, m: lv >= LOG_WARN and bound in m, mark,
+                        f'warning that phi = {phi:.4f} crosses {bound} = {limit:.4f}')
+            if bound == 'phi_max':
+                wait_record(rosout, lambda lv, m: 'flight' in m, mark,
+                            'logging the status change to flight')
+        finally:
+            _set(ros2_tools, '/simulator', 'phi', repr(PHI))
+            ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
+        wait_status(ros2_tools, lambda s: s['status'] == 'walking' and float(s['phi']) == PHI)
 
 
 def test_launch_stopped_by_kill_int(ros2_tools):

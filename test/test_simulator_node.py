@@ -228,6 +228,48 @@ def test_bad_values_are_rejected_and_nothing_changes():
         assert r.mass == 1.0
 
 
+def test_late_joiner_gets_the_latest_impact_and_the_run_history():
+    """
+    /rimless/impact offers the latest impact (depth 1), /rimless/impact/history the run.
+
+    The run holds at impact 8 (max_steps); a late subscriber of /rimless/impact gets
+    impact 8 only, one of the history steps 1..8; after a reset (new history publisher)
+    a late history subscriber gets the new run only.
+    """
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    def late(t, spec, n, what):
+        got = []
+        sub = t.node.create_subscription(JointState, spec.name,
+                                         lambda m: got.append(wire.parse_impact(m)),
+                                         spec.reader_qos())
+        t.wait_for_publishers(sub)
+        t.spin_until(lambda: len(got) >= n, TIMEOUT, what)
+        t.spin_for(0.5)  # nothing more is offered
+        t.node.destroy_subscription(sub)
+        return got
+
+    with _sim({'max_steps': 8}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        t.spin_until(lambda: lis.status and lis.status[-1]['step'] == '8', TIMEOUT,
+                     'the run held at impact 8')
+        latest = late(t, topics.IMPACT, 1, 'the latest impact')
+        assert [r.impact.step for r in latest] == [8]
+        history = late(t, topics.IMPACT_HISTORY, 8, 'the history')
+        assert [r.impact.step for r in history] == list(range(1, 9))
+        run_id = latest[0].run_id
+        reset = t.node.create_client(Trigger, '/simulator/reset')
+        assert t.call(reset, Trigger.Request()).success
+        t.spin_until(lambda: lis.status[-1]['step'] == '8' and lis.status[-1]['run_id']
+                     != str(run_id), TIMEOUT, 'the new run held at impact 8')
+        history = late(t, topics.IMPACT_HISTORY, 8, 'the history of the new run')
+        assert [r.impact.step for r in history] == list(range(1, 9))
+        assert {r.run_id for r in history} == {int(lis.status[-1]['run_id'])}
+        assert proc.poll() is None, proc.output()
+
+
 def test_integers_for_doubles_are_stored_as_doubles():
     """-p mass:=2 and a set of gravity 10: accepted as the doubles 2.0 and 10.0 (issue 11)."""
     with _sim({'mass': 2, 'start_paused': True}) as proc, TestNode() as t:

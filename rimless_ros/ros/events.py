@@ -67,6 +67,14 @@ def state_change_text(old: str, new: str, step: int, time: float, reason: str) -
     return f'{new} {where} (was {old})'
 
 
+def pause_text(paused: bool, status: str, step: int, time: float) -> str:
+    """Return the /rosout line for ~/pause (``paused`` true or false) at impact ``step``."""
+    text = f'{"paused" if paused else "resumed"} at impact {step} (t = {time:.6g} s)'
+    if status != WALKING:
+        return f'{text}; the run is {status} (~/reset starts a new one)'
+    return text if paused else f'{text}: walking'
+
+
 def is_warning(state: str) -> bool:
     """Return whether entering ``state`` is logged as a warning (the gait ended badly)."""
     return state == FLIGHT

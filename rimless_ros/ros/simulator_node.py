@@ -376,6 +376,12 @@ class SimulatorNode(Node):
         """Pause (data = true) or resume (false) the simulation."""
         self._paused = bool(request.data)
         self._schedule.unanchor()  # no jump of sim time on resume
+        # Logged here, also when the run has ended (no state change then).
+        values = self._status_values()
+        self._state = events.run_state(values['status'], self._paused,
+                                       bool(self._stopped_reason))
+        self.get_logger().info(events.pause_text(self._paused, values['status'],
+                                                 values['step'], values['time']))
         self._publish_status()
         response.success = True
         response.message = 'paused' if self._paused else 'running'
