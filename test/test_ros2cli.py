@@ -115,6 +115,14 @@ def echoes(ros2_tools, graph):
         for topic, proc in procs.items():
             code = proc.wait(timeout=90)
             out[topic] = (code, proc.output())
+        for topic, (code, _) in out.items():
+            if code is not None and code < 0:
+                # An echo killed by a signal at exit (seen once: SIGSEGV in the DDS
+                # teardown of ros2cli after printing the message, 17 echoes at once
+                # on 2 loaded cores): a tool crash, not the node's; one sequential retry.
+                again = ros2_tools.ros2('topic', 'echo', '--once', '--timeout', '60', topic,
+                                        timeout=120.0)
+                out[topic] = (again.returncode, again.stdout)
         return out
     finally:
         for proc in procs.values():
