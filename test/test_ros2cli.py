@@ -7,13 +7,12 @@ of the README's ROS 2 section run literally; ``ros2 run`` of both nodes with the
 params file; ``ros2 node list/info``; ``ros2 topic list -t``, ``echo --once`` on every
 topic of ``rimless_ros/ros/topics.py`` and ``hz``; ``ros2 param describe/get/set/dump/load``
 including rejected values; ``ros2 service list/call`` of reset and pause; ``ros2 launch``
-with arguments stopped by ``kill -INT``.  Issue 11's user-facing behaviour (the class
+with arguments.  Issue 11's user-facing behaviour (the class
 ``TestIssue11``): a late joiner sees the present (``echo --once`` within 1 s: the
 latest impact after a reset, the gains in a converged gait); /rosout tells the story
 (state and parameter changes, forming-condition warnings); integers for doubles;
-read-only ``start_paused``; ``describe`` names phi_min and phi_max.  A terminal's Ctrl-C
-of ``ros2 launch`` is in ``test_ros2cli_pending.py`` until the nodes' shutdown guard
-lands.
+read-only ``start_paused``; ``describe`` names phi_min and phi_max; a terminal's Ctrl-C
+of ``ros2 launch`` (SIGINT to the whole group) and ``kill -INT`` of launch.
 
 Every wait is a retry of a command or a wait for output, with a timeout, never a fixed
 sleep (the graph queries can miss nodes during discovery).
@@ -654,6 +653,16 @@ class TestIssue11:
             _set(ros2_tools, '/simulator', 'phi', repr(PHI))
             ros2_tools.ros2('service', 'call', '/simulator/reset', 'std_srvs/srv/Trigger')
         wait_status(ros2_tools, lambda s: s['status'] == 'walking' and float(s['phi']) == PHI)
+
+
+def test_launch_stopped_by_terminal_ctrl_c(ros2_tools):
+    """Ctrl-C in the terminal of ``ros2 launch``: SIGINT to the whole group, exit 0."""
+    launch, pids = start_launch(ros2_tools, 'alpha:=0.4', 'phi:=0.12')
+    try:
+        launch.interrupt_group()
+        assert_stopped_cleanly(launch, list(pids.values()), 'Ctrl-C (SIGINT to the group)')
+    finally:
+        launch.kill()
 
 
 def test_launch_stopped_by_kill_int(ros2_tools):
