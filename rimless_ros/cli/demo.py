@@ -31,14 +31,18 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
+from rimless_ros.cli import terrain_demo
 from rimless_ros.cli.args import (CommandError, finite_float, format_table, positive_int,
                                   print_json, UsageError)
 from rimless_ros.cli.processes import Child, node_command, ros_param_args, stop_all
 from rimless_ros.cli.progress import progress_bar
-from rimless_ros.core.hybrid import AT_REST, FLIGHT
 from rimless_ros.core.params import MODELS, ParameterError, WheelParams
-from rimless_ros.ros import topics
-from rimless_ros.ros import wire
+
+# Not imported here: rimless_ros.ros.wire/topics (through core.hybrid they pull in
+# numpy and scipy.special, ~0.5-0.8 s).  The children start first and the demo's
+# own imports run while they come up (start -> first analysed impact).
+AT_REST, FLIGHT = 'at_rest', 'flight'
+"""The terminal statuses of :mod:`rimless_ros.core.hybrid` (equal: test_demo checks)."""
 
 DISCOVERY_TIMEOUT = 30.0
 """Seconds to wait for the nodes to come up and match (discovery takes ~2.6 s)."""
@@ -83,6 +87,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rrd', default=None, metavar='PATH',
                         help='let the analyzer write a Rerun recording to PATH')
     parser.add_argument('--json', action='store_true', help='print the segments as JSON')
+    terrain_demo.add_arguments(parser)
 
 
 OPTION_OF = {'alpha': '--alpha', 'phi': '--phi', 'real_time_factor': '--real-time-factor',
@@ -138,9 +143,13 @@ def _validate(args: argparse.Namespace) -> List[Tuple[int, WheelParams]]:
 
 def _sim_params(args: argparse.Namespace, max_steps: int) -> Dict[str, object]:
     """Return the simulator's start-up parameters (paused until the analyzer is there)."""
-    return {'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
-            'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
-            'start_paused': True}
+    params: Dict[str, object] = {
+        'alpha': float(args.alpha), 'phi': float(args.phi), 'model': args.model,
+        'real_time_factor': float(args.real_time_factor), 'max_steps': int(max_steps),
+        'start_paused': True}
+    if terrain_demo.enabled(args) and args.terrain_sigma > 0.0:
+        params.update(terrain_demo.simulator_parameters(args))
+    return params
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
     :func:`rimless_ros.cli.args.report_errors`), after the children are stopped.
     """
     changes = _validate(args)
+    if terrain_demo.enabled(args):
+        terrain_demo.validate(args)
     interrupt = _Interrupt()
     previous_int = signal.signal(signal.SIGINT, interrupt)
     previous_term = signal.signal(signal.SIGTERM, interrupt)
@@ -173,6 +184,12 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous_term)
             signal.signal(signal.SIGINT, previous_int)
     segments, status = result
+    if terrain_demo.enabled(args):
+        if args.json:
+            print_json(segments)
+        else:
+            print(terrain_demo.format_trials(segments))
+        return 0
     if args.json:
         print_json({'steps': args.steps, 'status': status.get('status', 'walking'),
                     'reason': status.get('reason', ''), 'segments': segments})
@@ -280,7 +297,8 @@ def _follow(args: argparse.Namespace, changes: List[Tuple[int, WheelParams]],
         node = rclpy.create_node('rimless_demo', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        return _Driver(node, executor, args, changes, children).run()
+        driver = terrain_demo.make_driver(_Driver) if terrain_demo.enabled(args) else _Driver
+        return driver(node, executor, args, changes, children).run()
     finally:
         if node is not None:
             node.destroy_node()
@@ -296,6 +314,7 @@ class _Driver:
         from rcl_interfaces.srv import SetParametersAtomically
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
+        from rimless_ros.ros import topics
         from std_srvs.srv import SetBool, Trigger
         self.node, self.executor, self.args = node, executor, args
         self.changes = list(changes)
@@ -324,6 +343,7 @@ class _Driver:
 
     # -- callbacks ---------------------------------------------------------
     def _on_impact(self, msg: Any) -> None:
+        from rimless_ros.ros import wire
         try:
             record = wire.parse_impact(msg)
         except (wire.MessageFormatError, ValueError, OverflowError):
@@ -340,6 +360,7 @@ class _Driver:
         self.last_summary = {kv.key: kv.value for kv in msg.values}
 
     def _on_status(self, msg: Any) -> None:
+        from rimless_ros.ros import wire
         self.status = wire.parse_status(msg)
 
     def terminal(self) -> bool:
@@ -374,6 +395,7 @@ class _Driver:
 
     # -- the run -----------------------------------------------------------
     def run(self) -> Tuple[List[Dict[str, Any]], Dict[str, str]]:
+        from rimless_ros.ros import topics
         node = self.node
         # The analyzer must be subscribed before the (volatile) joint states flow.
         self._spin_until(lambda: node.count_subscribers(topics.JOINT_STATES.name) >= 1

@@ -24,8 +24,10 @@ transient_local, depth 1000: a late or restarted analyzer gets the run's impacts
 Joint states.  ``/joint_states`` is taken by a :class:`JointStateReceiver`
 (a node with that one subscription, spun in a thread of its own: rclpy's
 executor costs a wait-set cycle over all of a node's entities per message);
-its callback only appends (t, theta, wheel_rotation, theta_dot) to a
-:class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock.
+its subscription is raw (serialized CDR bytes, no Python message per
+sample) and its callback only appends the bytes to a
+:class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock;
+the buffer decodes them per batch (numpy views on the simulator's layout).
 The buffer goes through the pipeline in one vectorized batch (energies, Rerun
 log) every :data:`FLUSH_PERIOD` s of wall time, when it holds
 :data:`MAX_BATCH` samples, before every status, reset and at shutdown; an
@@ -75,6 +77,7 @@ from rimless_ros.ros import wire as rm
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
 from rimless_ros.ros.parameters import ParamSpec
 from rimless_ros.ros.shutdown import run_node
+from rimless_ros.ros.trial_reporter import TrialReporter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -202,8 +205,11 @@ class JointStateReceiver:
         # against the publisher's, so the offered QoS (topics.py) is unchanged.
         qos = topics.JOINT_STATES.qos()
         qos.depth = MAX_BATCH
+        # raw: the callback gets the serialized bytes; no Python message per
+        # sample (JointStateBuffer decodes a whole batch at once).
         self.node.create_subscription(
-            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos)
+            JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos,
+            raw=True)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
@@ -259,6 +265,7 @@ class AnalyzerNode(Node):
         self._flush_guard = self.create_guard_condition(self._flush)
         self._receiver = JointStateReceiver(self, self._on_joint_state)
         self._gains = events.GainHold()
+        self._trials = TrialReporter(self, lambda: self._pipeline.sink)  # rough terrain
         self.create_subscription(JointState, topics.IMPACT_HISTORY.name, self._on_impact,
                                  topics.IMPACT_HISTORY.reader_qos())
         self.create_subscription(DiagnosticStatus, topics.STATUS.name, self._on_status,
@@ -343,10 +350,10 @@ class AnalyzerNode(Node):
         if value is not None and math.isfinite(value):
             self._pubs[name].publish(Float64(data=float(value)))
 
-    def _on_joint_state(self, msg: JointState) -> None:
-        """Buffer the sample (receiver thread); the batch is analysed at the next flush."""
+    def _on_joint_state(self, data: bytes) -> None:
+        """Buffer the serialized sample (receiver thread); analysed at the next flush."""
         with self._buffer_lock:
-            self._buffer.append(msg)
+            self._buffer.append_raw(data)
             full = len(self._buffer) >= MAX_BATCH
         if full:
             self._flush_guard.trigger()
@@ -407,6 +414,7 @@ class AnalyzerNode(Node):
         # the arrival order across the two topics.
         self._flush(until=record.impact.time)
         result = self._pipeline.on_impact(record)
+        self._trials.on_impact(record)
         if result is None:
             return
         for text in result.events:
@@ -440,7 +448,9 @@ class AnalyzerNode(Node):
 
     def _on_status(self, msg: Any) -> None:
         self._flush()
-        self._pipeline.on_status(rm.parse_status(msg))
+        values = rm.parse_status(msg)
+        self._pipeline.on_status(values)
+        self._trials.on_status(values)
 
     def _on_reset(self, request: Any, response: Any) -> Any:
         self._flush()
@@ -449,6 +459,7 @@ class AnalyzerNode(Node):
         segments = self._pipeline.analyzer.segments
         self._pipeline.reset()
         self._gains.clear()
+        self._trials.reset()
         self._last_summary = None
         response.success = True
         response.message = f'analysis cleared ({n} impacts, {segments} segments)'
@@ -486,6 +497,7 @@ class AnalyzerNode(Node):
     def close(self) -> None:
         """Stop the receiver, analyse the buffered samples, close the sink (at shutdown)."""
         try:
+            self._trials.close()
             self._receiver.close()
             self._flush(publish=False)  # the context may be shut down already
         finally:

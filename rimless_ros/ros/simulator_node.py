@@ -18,6 +18,10 @@ Thin glue over :class:`rimless_ros.core.hybrid.HybridSimulator` (no physics here
   publisher per run);
 * ``/rimless/status`` (latched) at start, on every status change, parameter
   change, reset and pause; ``/diagnostics`` at 1 Hz.
+* rough terrain (``terrain_sigma`` > 0): every stance gets its own slope from
+  :func:`rimless_ros.core.trial_stats.trial_terrain` through the simulator's
+  terrain, the rule of a runtime phi change; ``~/reset`` starts the next
+  trial on fresh slopes (docs/metastability.md, ROS).
 
 Parameters and when changes take effect: :mod:`rimless_ros.ros.parameters` and
 ``docs/ros.md``; they are typed by :func:`type_error` (an integer for a double is
@@ -35,7 +39,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -48,6 +52,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rimless_ros.core.hybrid import HybridSimulator
 from rimless_ros.core.params import ParameterError
+from rimless_ros.core.trial_stats import trial_terrain
 from rimless_ros.ros import events
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
@@ -90,6 +95,25 @@ def as_declared_type(parameters: List[Parameter]) -> List[Parameter]:
     return out
 
 
+SCALAR_STAMPS = 4
+"""Up to this many samples per tick the stamps are converted one by one (cheaper)."""
+
+
+def stamp_fields(times: np.ndarray) -> Tuple[List[int], List[int]]:
+    """
+    Return the (sec, nanosec) lists of the stamps ``times`` [s], all at once.
+
+    Rounds to the nearest nanosecond like :func:`wire.seconds_to_stamp_fields`
+    (the same float product, rounded half to even).
+    """
+    if times.size <= SCALAR_STAMPS:  # numpy's per-call overhead exceeds the loop's
+        fields = [wire.seconds_to_stamp_fields(t) for t in times.tolist()]
+        return [f[0] for f in fields], [f[1] for f in fields]
+    total = np.rint(np.asarray(times, dtype=float) * 1e9).astype(np.int64)
+    sec, nanosec = np.divmod(total, 1_000_000_000)
+    return sec.tolist(), nanosec.tolist()
+
+
 class SimulatorNode(Node):
     """The ``simulator`` node (see the module docstring)."""
 
@@ -108,12 +132,17 @@ class SimulatorNode(Node):
         values['theta_dot0'] = self._declare(ros_params.SPECS['theta_dot0'],
                                              ros_params.startup_theta_dot0(values))
         self._values = ros_params.validate(values)
+        self._trial = 0  # resets so far: trial k runs on the terrain seeded (seed, k)
         self._sim = HybridSimulator(ros_params.wheel_params(self._values),
-                                    self._values['model'], self._values['theta_dot0'])
+                                    self._values['model'], self._values['theta_dot0'],
+                                    terrain=self._terrain(0))
         self._schedule = SampleSchedule(self._values['publish_rate'],
                                         self._values['real_time_factor'],
                                         self._values['burst_limit'])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Reused by every publish (filled in place; see _publish_samples).
+        self._js_msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+        self._clock_msg = ClockMsg()
         self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
                                              topics.JOINT_STATES.qos())
         self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos())
@@ -143,6 +172,12 @@ class SimulatorNode(Node):
             f'rad model={self._values["model"]} run_id={self._run_id}'
             + (' (paused: resume with ~/pause false)' if self._paused else ''))
         self._warn_forming_condition()
+
+    def _terrain(self, first_stance: int) -> Any:
+        """Return the terrain of this trial from ``first_stance`` on (None: terrain_sigma 0)."""
+        v = self._values
+        return trial_terrain(v['phi'], v['terrain_sigma'], v['alpha'], v['terrain_seed'],
+                             self._trial, first_stance)
 
     def _declare(self, spec: ros_params.ParamSpec, default: Any) -> Any:
         """Declare one parameter (typed by :func:`type_error`); return its start-up value."""
@@ -273,23 +308,33 @@ class SimulatorNode(Node):
             self._publish_samples(stance, times)
 
     def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
-        """Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message)."""
+        """
+        Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message).
+
+        The hot path at real_time_factor 0: publish() serialises synchronously,
+        so one message object is refilled per sample, in place (its position
+        and velocity arrays item by item: no list conversion, no setter
+        validation), with the stamps computed for the whole batch at once.
+        """
         theta, wheel, theta_dot = (np.atleast_1d(x) for x in stance.sample_joint(times))
-        # publish() serialises synchronously, so one message object can be
-        # refilled per sample (saves building a JointState per sample).
-        msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+        msg = self._js_msg
         msg.header.frame_id = self._values['frame_id']
         stamp = msg.header.stamp
+        pos, vel = msg.position, msg.velocity
         publish = self._pub_js.publish
-        for t, th, w, v in zip(times.tolist(), theta.tolist(), wheel.tolist(),
-                               theta_dot.tolist()):
-            stamp.sec, stamp.nanosec = wire.seconds_to_stamp_fields(t)
-            msg.position = [th, w]
-            msg.velocity = [v, v]
+        sec, nanosec = stamp_fields(times)
+        for s, ns, th, w, v in zip(sec, nanosec, theta.tolist(), wheel.tolist(),
+                                   theta_dot.tolist()):
+            stamp.sec = s
+            stamp.nanosec = ns
+            pos[0] = th
+            pos[1] = w
+            vel[0] = v
+            vel[1] = v
             publish(msg)
 
     def _publish_clock(self, t: float) -> None:
-        msg = ClockMsg()
+        msg = self._clock_msg
         msg.clock.sec, msg.clock.nanosec = wire.seconds_to_stamp_fields(t)
         self._pub_clock.publish(msg)
 
@@ -306,7 +351,10 @@ class SimulatorNode(Node):
                 'theta_dot0': self._run_theta_dot0, 'paused': self._paused,
                 'run_id': self._run_id,
                 'pending_alpha': pending.alpha if pending else None,
-                'pending_phi': pending.phi if pending else None}
+                'pending_phi': pending.phi if pending else None,
+                'terrain_sigma': self._values['terrain_sigma'],
+                'terrain_phi_mean': self._values['phi'],
+                'terrain_seed': self._values['terrain_seed'], 'trial': self._trial}
 
     def _publish_status(self) -> None:
         values = self._status_values()
@@ -361,6 +409,8 @@ class SimulatorNode(Node):
     def _on_reset(self, request: Any, response: Any) -> Any:
         """Restart at t = 0 with the current parameters (model, theta_dot0 included)."""
         v = self._values
+        self._trial += 1  # fresh slopes for the new trial
+        self._sim.set_terrain(self._terrain(0))
         self._sim.reset(params=ros_params.wheel_params(v), theta_dot0=v['theta_dot0'],
                         model=v['model'])
         self._state = None  # the reset line below tells the new state
@@ -423,6 +473,11 @@ class SimulatorNode(Node):
         self._log_requested(old, candidate)
         if any(old[k] != candidate[k] for k in ros_params.WHEEL_FIELDS):
             self._sim.request_params(ros_params.wheel_params(candidate))
+        if ros_params.terrain_changed(old, candidate):
+            # Same path as a phi change: the new law gives the slope of the
+            # stance after the next impact (phi_bar = phi, alpha's truncation).
+            self._sim.request_params(ros_params.wheel_params(candidate))
+            self._sim.set_terrain(self._terrain(self._sim.step_index + 1))
         schedule = self._schedule
         schedule.burst_limit = candidate['burst_limit']
         if (old['publish_rate'] != candidate['publish_rate']
