@@ -19,22 +19,47 @@ else ``params_next`` of the latest impact at or before t, else the latest
 impact record carries them for both the stance that ends and the one that
 begins (``mass_next``, ...), so the result is the same whatever the arrival
 order, also across a change of m, l or g.
+
+Bounded memory: the lookup keeps the latest :data:`MAX_IMPACT_HISTORY`
+impacts of the run (a sample is never older than that many steps when it
+arrives), the analyzer bounds its segments (``step_analysis.MAX_SEGMENTS``).
+
+Joint-state loss: the stamps of the samples go through a
+:class:`rimless_ros.core.sample_loss.GridLossDetector`; each gap found is
+reported through ``log`` and the sink (``log_sample_loss(t, missing, total)``
+if the sink has it, else a ``log_event``), counted in :attr:`loss`, and every
+stance it overlaps is counted in :attr:`stances_incomplete` (the one still in
+progress when its impact arrives, with a WARN event): its energy samples are
+missing.  No estimate is computed from joint-state samples (the return-map
+estimates use the impact records only), so none silently uses them.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+import time
 from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
 from rimless_ros.core.params import WheelParams
+from rimless_ros.core.records import validate_impact_record
+from rimless_ros.core.sample_loss import Gap, GridLossDetector
 from rimless_ros.core.step_analysis import (ABS_FLOOR, energies, ImpactAnalysis, REL_FLOOR,
                                             StepAnalyzer)
 
 LogFn = Callable[[str, str], None]
 """``log(level, text)`` with level 'INFO' | 'WARN' | 'ERROR'."""
+
+LOSS_LOG_PERIOD = 5.0
+"""Wall seconds [s] between two ``log`` lines about joint-state loss (the sink gets every
+gap): at full speed a stalled reader can lose samples at every impact, and a log line per
+gap would slow the analyzer down further."""
+
+MAX_IMPACT_HISTORY = 1000
+"""Impacts kept per run for the by-time parameter lookup (:meth:`AnalysisPipeline.params_at`);
+older ones are forgotten (about 0.2 kB each)."""
 
 
 def params_from_status(status: Dict[str, str]) -> Optional[WheelParams]:
@@ -44,7 +69,7 @@ def params_from_status(status: Dict[str, str]) -> Optional[WheelParams]:
                            mass=float(status['mass']),
                            leg_length=float(status['leg_length']),
                            gravity=float(status['gravity']))
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         return None
 
 
@@ -70,6 +95,9 @@ class AnalysisPipeline:
         self.analyzer = StepAnalyzer(abs_floor=abs_floor, rel_floor=rel_floor)
         self.sink = sink
         self._log = log or (lambda level, text: None)
+        self.loss = GridLossDetector()  # totals kept across reset (a counter, like received)
+        self.stances_incomplete = 0  # stances that ended with joint-state samples missing
+        self._loss_logged = -math.inf  # time.monotonic() of the last loss log line
         self.reset()
 
     def reset(self) -> None:
@@ -84,6 +112,8 @@ class AnalysisPipeline:
         self.last_analysis: Optional[ImpactAnalysis] = None
         self.impacts = 0
         self.rejected = 0
+        self.loss.restart()
+        self._stance_missing = 0  # samples missing in the stance in progress
 
     # -- sink -------------------------------------------------------------
 
@@ -123,6 +153,8 @@ class AnalysisPipeline:
         self._times = []
         self._next = []
         self._ended = []
+        self.loss.restart()
+        self._stance_missing = 0
 
     # -- inputs -----------------------------------------------------------
 
@@ -138,6 +170,13 @@ class AnalysisPipeline:
         the parameters are looked up per sample time, in O(log n) per batch when
         the batch lies inside one stance.
         """
+        self._loss_check(t)
+        with np.errstate(over='ignore', invalid='ignore'):
+            # A foreign sample near 1e308 overflows theta_dot**2 to inf: not published.
+            return self._energies_of(t, theta, wheel_rotation, theta_dot)
+
+    def _energies_of(self, t: Any, theta: Any, wheel_rotation: Any,
+                     theta_dot: Any) -> Optional[Dict[str, Any]]:
         if np.ndim(t) == 0:
             params = self.params_at(float(t))
             if params is None:
@@ -159,6 +198,44 @@ class AnalysisPipeline:
                 out = self._energies_grouped(t_arr, th, v)
         self._sink_call('log_joint_states', t, theta, wheel_rotation, theta_dot, out)
         return out
+
+    def _loss_check(self, t: Any) -> None:
+        """Feed the stamps to the loss detector; report every gap it confirms."""
+        self._report_gaps(self.loss.feed(np.atleast_1d(np.asarray(t, dtype=float))))
+
+    def _report_gaps(self, gaps: List[Gap]) -> None:
+        for gap in gaps:
+            # The stances the gap overlaps: those ended by the known impacts in
+            # (t_before, t_after], and the one containing t_after (ended by the
+            # first impact after it if already known, else the stance in progress,
+            # reported at its impact).
+            lo = bisect.bisect_right(self._times, gap.t_before)
+            hi = bisect.bisect_left(self._times, gap.t_after)
+            done = hi - lo + (1 if hi < len(self._times) else 0)
+            if hi >= len(self._times):
+                self._stance_missing += gap.missing
+            self.stances_incomplete += done
+            text = (f'{gap.missing} joint-state samples missing between t = '
+                    f'{gap.t_before:.9g} s and {gap.t_after:.9g} s '
+                    f'({self.loss.missing} in {self.loss.gap_count} gaps so far); '
+                    f'the energy samples of {done + (hi >= len(self._times))} '
+                    'stance(s) are incomplete')
+            self._log_loss(text)
+            if self.sink is not None and hasattr(self.sink, 'log_sample_loss'):
+                self._sink_call('log_sample_loss', gap.t_after, gap.missing, self.loss.missing)
+            else:
+                self._sink_call('log_event', gap.t_after, text, 'WARN')
+
+    def _log_loss(self, text: str) -> None:
+        """Log ``text`` unless a loss line was logged less than LOSS_LOG_PERIOD ago."""
+        now = time.monotonic()
+        if now - self._loss_logged >= LOSS_LOG_PERIOD:
+            self._loss_logged = now
+            self._log('WARN', text + f' (logged at most every {LOSS_LOG_PERIOD:g} s)')
+
+    def end_of_input(self) -> None:
+        """Confirm a gap still pending at the end of the input (replay, shutdown)."""
+        self._report_gaps(self.loss.flush())
 
     def _one_interval(self, t_arr: np.ndarray) -> bool:
         """Return whether all times lie between the same two known impacts."""
@@ -197,10 +274,13 @@ class AnalysisPipeline:
         try:
             # Validate both stances' parameters before the analyzer stores the
             # record: a rejected record must leave every state untouched.
+            validate_impact_record(record)
             params = record.params
             params_next = record.params_next
-            result = self.analyzer.consume(record)
-        except ValueError as exc:
+            with np.errstate(over='ignore', invalid='ignore'):
+                result = self.analyzer.consume(record)
+        except (ValueError, ArithmeticError) as exc:
+            # ArithmeticError: valid parameters whose closed forms overflow (l = 1e308).
             self.rejected += 1
             text = f'impact record rejected (step {record.impact.step}): {exc}'
             self._log('WARN', text)
@@ -213,11 +293,22 @@ class AnalysisPipeline:
         self._times.insert(k, t)
         self._next.insert(k, params_next)
         self._ended.insert(k, params)
+        if len(self._times) > MAX_IMPACT_HISTORY:
+            del self._times[0], self._next[0], self._ended[0]
         self.impacts += 1
         self.last_analysis = result
         self._sink_call('log_impact', record, result)
         for text in result.events:
             self._sink_call('log_event', t, text, 'INFO')
+        if self._stance_missing:
+            # The stance's energy samples are incomplete: say so, never silently.
+            self.stances_incomplete += 1
+            text = (f'stance ending at step {record.impact.step} is incomplete: '
+                    f'{self._stance_missing} joint-state samples missing; its energy '
+                    'samples are unavailable where missing')
+            self._log_loss(text)
+            self._sink_call('log_event', t, text, 'WARN')
+            self._stance_missing = 0
         return result
 
     def on_status(self, status: Dict[str, str]) -> None:
@@ -228,7 +319,7 @@ class AnalysisPipeline:
             self._status_params = params
         try:
             run_id: Optional[int] = int(float(status.get('run_id', '')))
-        except ValueError:
+        except (TypeError, ValueError, OverflowError):  # '', 'abc', 'nan', 'inf', '1e400'
             run_id = None
         if run_id is not None and self._run_id is not None and run_id != self._run_id:
             # A reset/restart announced by the status: forget the old run's
@@ -236,7 +327,7 @@ class AnalysisPipeline:
             self._new_run(run_id)
         try:
             t = float(status.get('time', 'nan'))
-        except ValueError:
+        except (TypeError, ValueError):
             t = math.nan
         self._sink_call('log_status', t, dict(status))
 

@@ -41,7 +41,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -133,6 +133,7 @@ class SimulatorNode(Node):
                                              ros_params.startup_theta_dot0(values))
         self._values = ros_params.validate(values)
         self._trial = 0  # resets so far: trial k runs on the terrain seeded (seed, k)
+        self._publish_failures = 0  # messages DDS refused to take (dropped, counted)
         self._sim = HybridSimulator(ros_params.wheel_params(self._values),
                                     self._values['model'], self._values['theta_dot0'],
                                     terrain=self._terrain(0))
@@ -255,7 +256,14 @@ class SimulatorNode(Node):
             return
         due = self._schedule.target(time.monotonic(), self._sim_time, self._until_next_tick)
         if due is not None:
+            k0, steps0 = self._schedule.next_k, self._sim.step_index
+            wall0 = time.monotonic()
             self._advance(*due)
+            # Wall cost per sample/impact: bounds the next ticks to
+            # SampleSchedule.TICK_BUDGET (SampleSchedule.burst).
+            self._schedule.record_tick(
+                self._schedule.next_k - k0 + self._sim.step_index - steps0,
+                time.monotonic() - wall0)
 
     def _advance(self, t_target: float, target_k: int) -> None:
         """Publish grid samples k <= target_k and impacts up to sim time t_target [s]."""
@@ -266,6 +274,7 @@ class SimulatorNode(Node):
         if self._prev_stance is not None:
             # New-grid instants of the stance that already ended (rate change).
             self._publish_stance(self._prev_stance, target_k)
+        impacts_left = self._schedule.max_impacts()
         while True:
             halt = self._sim.halt_time
             if t_target >= halt:
@@ -286,13 +295,23 @@ class SimulatorNode(Node):
                 mass_next=nxt.mass, leg_length_next=nxt.leg_length,
                 gravity_next=nxt.gravity)
             msg = wire.build_impact(record)
-            self._pub_impact.publish(msg)
-            self._pub_history.publish(msg)
+            for pub, spec in ((self._pub_impact, topics.IMPACT),
+                              (self._pub_history, topics.IMPACT_HISTORY)):
+                try:
+                    pub.publish(msg)
+                except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
+                    self._publish_failed(spec.name, exc)
             self._log_taking_effect(msg)
             self._status_dirty = True
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
                 self._stopped_reason = f'stopped: max_steps = {max_steps} reached'
+                t_target = impact.time
+                break
+            impacts_left -= 1
+            if impacts_left <= 0 and t_target > impact.time:
+                # Many stances per sample (a slow publish_rate): the rest next tick,
+                # so that one tick stays within SampleSchedule's wall budget.
                 t_target = impact.time
                 break
         self._sim_time = t_target
@@ -331,7 +350,26 @@ class SimulatorNode(Node):
             pos[1] = w
             vel[0] = v
             vel[1] = v
-            publish(msg)
+            try:
+                publish(msg)
+            except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
+                self._publish_failed(topics.JOINT_STATES.name, exc)
+
+    def _publish_failed(self, topic: str, exc: Exception) -> None:
+        """
+        Count a message that DDS refused and go on (the message is dropped).
+
+        rmw returns 'cannot publish data' when a reliable writer's history
+        stays full under load; the analyzer counts the missing sample (or
+        step) as loss, and the simulator never dies of it.
+        """
+        if not self.context.ok():
+            raise exc  # the requested shutdown: main() ends quietly
+        self._publish_failures += 1
+        self.get_logger().warning(
+            f'publishing on {topic} failed ({" ".join(str(exc).split())}); the message is '
+            f'dropped ({self._publish_failures} so far, publish_failures on /diagnostics)',
+            throttle_duration_sec=5.0)
 
     def _publish_clock(self, t: float) -> None:
         msg = self._clock_msg
@@ -399,7 +437,9 @@ class SimulatorNode(Node):
     def _publish_diagnostics(self) -> None:
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [wire.build_status(self._status_values())]
+        status = wire.build_status(self._status_values())
+        status.values.append(KeyValue(key='publish_failures', value=str(self._publish_failures)))
+        msg.status = [status]
         self._pub_diag.publish(msg)
         if not self._advancing():
             # Keep late /clock subscribers (use_sim_time) at the frozen time.
