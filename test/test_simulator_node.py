@@ -39,9 +39,9 @@ class Listener:
         self.status = []
         n = t.node
         self.subs = [
-            n.create_subscription(JointState, topics.IMPACT.name,
+            n.create_subscription(JointState, topics.IMPACT_HISTORY.name,
                                   lambda m: self.impacts.append(wire.parse_impact(m)),
-                                  topics.IMPACT.qos()),
+                                  topics.IMPACT_HISTORY.qos()),
             n.create_subscription(JointState, topics.JOINT_STATES.name,
                                   lambda m: self.joint_states.append(wire.parse_joint_state(m)),
                                   topics.JOINT_STATES.qos()),
@@ -188,7 +188,7 @@ def test_atomic_change_takes_effect_at_next_impact():
 
 BAD_CHANGES = [
     {'alpha': math.nan}, {'alpha': math.inf}, {'alpha': -math.inf}, {'alpha': 0.0},
-    {'alpha': 2.0}, {'alpha': -0.1}, {'alpha': 'abc'}, {'alpha': 1},
+    {'alpha': 2.0}, {'alpha': -0.1}, {'alpha': 'abc'}, {'alpha': 2}, {'burst_limit': 2.5},
     {'phi': 1.4}, {'phi': math.nan}, {'phi': -1.4},
     {'mass': 0.0}, {'mass': -1.0}, {'mass': math.inf}, {'leg_length': math.nan},
     {'gravity': -9.81}, {'model': 'quadratic'}, {'model': 1.0}, {'theta_dot0': -1.0},
@@ -227,6 +227,64 @@ def test_bad_values_are_rejected_and_nothing_changes():
     for r in lis.impacts:
         assert (r.impact.alpha, r.impact.phi, r.impact.alpha_next) == (ALPHA0, PHI0, ALPHA0)
         assert r.mass == 1.0
+
+
+def test_late_joiner_gets_the_latest_impact_and_the_run_history():
+    """
+    /rimless/impact offers the latest impact (depth 1), /rimless/impact/history the run.
+
+    The run holds at impact 8 (max_steps); a late subscriber of /rimless/impact gets
+    impact 8 only, one of the history steps 1..8; after a reset (new history publisher)
+    a late history subscriber gets the new run only.
+    """
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    def late(t, spec, n, what):
+        got = []
+        sub = t.node.create_subscription(JointState, spec.name,
+                                         lambda m: got.append(wire.parse_impact(m)),
+                                         spec.reader_qos())
+        t.wait_for_publishers(sub)
+        t.spin_until(lambda: len(got) >= n, TIMEOUT, what)
+        t.spin_for(0.5)  # nothing more is offered
+        t.node.destroy_subscription(sub)
+        return got
+
+    with _sim({'max_steps': 8}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        t.spin_until(lambda: lis.status and lis.status[-1]['step'] == '8', TIMEOUT,
+                     'the run held at impact 8')
+        latest = late(t, topics.IMPACT, 1, 'the latest impact')
+        assert [r.impact.step for r in latest] == [8]
+        history = late(t, topics.IMPACT_HISTORY, 8, 'the history')
+        assert [r.impact.step for r in history] == list(range(1, 9))
+        run_id = latest[0].run_id
+        reset = t.node.create_client(Trigger, '/simulator/reset')
+        assert t.call(reset, Trigger.Request()).success
+        t.spin_until(lambda: lis.status[-1]['step'] == '8' and lis.status[-1]['run_id']
+                     != str(run_id), TIMEOUT, 'the new run held at impact 8')
+        history = late(t, topics.IMPACT_HISTORY, 8, 'the history of the new run')
+        assert [r.impact.step for r in history] == list(range(1, 9))
+        assert {r.run_id for r in history} == {int(lis.status[-1]['run_id'])}
+        assert proc.poll() is None, proc.output()
+
+
+def test_integers_for_doubles_are_stored_as_doubles():
+    """-p mass:=2 and a set of gravity 10: accepted as the doubles 2.0 and 10.0 (issue 11)."""
+    with _sim({'mass': 2, 'start_paused': True}) as proc, TestNode() as t:
+        lis = Listener(t)
+        lis.wait_connected()
+        for atomically in (False, True):
+            [result] = set_parameters(t, 'simulator', {'gravity': 10}, atomically=atomically)
+            assert result.successful, result.reason
+        got = get_parameters(t, 'simulator', ['mass', 'gravity'])
+        assert got == {'mass': 2.0, 'gravity': 10.0}
+        assert all(type(v) is float for v in got.values()), got
+        [result] = set_parameters(t, 'simulator', {'start_paused': False})
+        assert not result.successful and 'read-only' in result.reason, result.reason
+        assert proc.poll() is None, proc.output()
 
 
 def test_reset_and_pause():

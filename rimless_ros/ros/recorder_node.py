@@ -186,10 +186,16 @@ class RecorderNode(Node):
         """
         if self.done:
             return
-        if topic == topics.IMPACT.name:
+        # Impacts are counted on the history (from the run's first impact) when it is
+        # recorded, else on the latest topic: each impact once.
+        counted = (topics.IMPACT_HISTORY.name if topics.IMPACT_HISTORY.name in self._recorded
+                   else topics.IMPACT.name)
+        if topic in (topics.IMPACT.name, topics.IMPACT_HISTORY.name):
             if self.draining:
                 return
             self.bag.write(topic, data)
+            if topic != counted:
+                return
             self.impacts += 1
             if self.steps is not None and self.impacts >= self.steps:
                 self.last_impact_time = _impact_time(data)
