@@ -42,12 +42,17 @@ def _read(bag: Path) -> Tuple[List[float], List[Tuple[int, float]], Dict[str, in
     impacts: List[Tuple[int, float]] = []
     counts: Dict[str, int] = {}
     with Reader(bag) as reader:
+        # The lossless stream is the history (/rimless/impact is latched depth 1,
+        # the latest impact for late joiners), as `rimless replay` reads it.
+        names = {conn.topic for conn in reader.connections}
+        impact_topic = (topics.IMPACT_HISTORY.name if topics.IMPACT_HISTORY.name in names
+                        else topics.IMPACT.name)
         for conn, _, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
             if conn.topic == topics.JOINT_STATES.name:
                 msg = ts.deserialize_cdr(raw, conn.msgtype)
                 stamps.append(wire.stamp_to_seconds(msg.header.stamp))
-            elif conn.topic == topics.IMPACT.name:
+            elif conn.topic == impact_topic:
                 record = wire.parse_impact(ts.deserialize_cdr(raw, conn.msgtype))
                 impacts.append((record.impact.step, record.impact.time))
     return stamps, impacts, counts

@@ -146,8 +146,14 @@ def run(args: argparse.Namespace) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         reason = 'interrupted'
     finally:
-        # A second Ctrl-C (or SIGTERM) must not cut the finalization of the bag short.
-        ignore_stop_signals()
+        # A second Ctrl-C (or SIGTERM) must not cut the finalization of the bag short;
+        # one already pending raises here, once, before the signals are ignored.
+        while True:
+            try:
+                ignore_stop_signals()
+                break
+            except KeyboardInterrupt:
+                continue
         if bar is not None:
             bar.close()
         bag.close()
