@@ -96,7 +96,9 @@ def plot_ranges(params: Optional[WheelParams], model: str = 'nonlinear',
         ranges['step_error'] = (e0 - 6.0, e0 + 1.0)
     span = max(max(totals) - min(totals), 0.02 * p_max)
     ranges['energy_total'] = (min(totals) - 0.15 * span, max(totals) + 0.15 * span)
-    ranges['energy_parts'] = (0.0, 1.5 * max(p_max, k_top))
+    # Three legend rows in the top right corner (about half of this small view):
+    # the data stay in the lower third.
+    ranges['energy_parts'] = (0.0, 3.2 * max(p_max, k_top))
     t_star = theory.step_period(params, model)
     if t_star is not None:
         ranges['period'] = (0.0, 2.5 * t_star)
