@@ -287,3 +287,19 @@ if __name__ != '__main__':
 
 if __name__ == '__main__':
     print(json.dumps(run_check(sys.argv[1], sys.argv[2:])))
+
+
+def test_readme_layout_lists_every_module():
+    """The README's layout section names every module of the package (one line each)."""
+    readme = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
+    layout = readme[readme.index('## Layout'):]
+    missing = []
+    for layer in LAYERS:
+        folder = os.path.join(ROOT, 'rimless_ros', layer)
+        start = layout.index(f'rimless_ros/{layer}/')
+        end = layout.find('\nrimless_ros/', start + 1)
+        section = layout[start:end if end > 0 else len(layout)]
+        for name in sorted(os.listdir(folder)):
+            if name.endswith('.py') and name != '__init__.py' and f'  {name} ' not in section:
+                missing.append(f'rimless_ros/{layer}/{name}')
+    assert not missing, f'not in the README layout: {missing}'
