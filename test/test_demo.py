@@ -66,10 +66,16 @@ def test_demo_json_follows_a_change():
 
 
 def _children_once_running(proc, t):
-    """Wait until the demo's simulator publishes impacts; return the demo's descendants."""
+    """Wait until both nodes are up (impacts, the analyzer's summary); return the descendants."""
+    from diagnostic_msgs.msg import DiagnosticStatus
     from sensor_msgs.msg import JointState
     sub = t.node.create_subscription(JointState, '/rimless/impact', lambda m: None, 10)
     t.wait_for_publishers(sub, timeout=60.0)
+    # The analyzer too: a signal that reaches it while it still imports rclpy
+    # (before rclpy.init installs the handlers) kills it with the default action.
+    summary = t.node.create_subscription(DiagnosticStatus, '/rimless/analysis/summary',
+                                         lambda m: None, 10)
+    t.wait_for_publishers(summary, timeout=60.0)
     kids = _descendants(proc.pid)
     assert len(kids) >= 2, kids
     return kids

@@ -325,9 +325,9 @@ class _Driver:
         self.status: Dict[str, str] = {}
         self.last_impact_wall = time.monotonic()
         self.bad_impacts = 0  # malformed /rimless/impact messages (ignored)
-        latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(JointState, topics.IMPACT.name, self._on_impact, latched)
+        # The lossless stream (/rimless/impact itself is the latched latest, depth 1).
+        node.create_subscription(JointState, topics.IMPACT_HISTORY.name, self._on_impact,
+                                 topics.IMPACT_HISTORY.reader_qos())
         node.create_subscription(DiagnosticStatus, topics.ANALYSIS_PREFIX + 'summary',
                                  self._on_summary, 100)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

@@ -135,7 +135,7 @@ def make_driver(base: type) -> type:
             # The analyzer's impact and status subscriptions too (the demo has
             # one of each): a fall is seen on the status it must not miss.
             self._spin_until(lambda: node.count_subscribers(topics.JOINT_STATES.name) >= 1
-                             and node.count_subscribers(topics.IMPACT.name) >= 2
+                             and node.count_subscribers(topics.IMPACT_HISTORY.name) >= 2
                              and node.count_subscribers(topics.STATUS.name) >= 2
                              and self.pause.service_is_ready()
                              and self.reset.service_is_ready(),
