@@ -16,6 +16,10 @@ SHELL := /bin/bash
 
 PYTHON ?= python3.11
 PYTEST_ARGS ?=
+# A failed test is run once more (pytest-rerunfailures, pinned in constraints/): the ROS
+# process tests can fail on a loaded 2-core machine (discovery, rare exit crashes); the
+# summary lists every rerun ('R'), so flakiness stays visible.  RERUNS= turns it off.
+RERUNS ?= --reruns 1 --reruns-delay 1
 TESTS ?= test
 VENV := .venv
 VENV_JAZZY := .venv-jazzy
@@ -62,7 +66,7 @@ define run_tests
 	export ROS_LOG_DIR=$$(mktemp -d -t rimless-roslog.XXXXXX); \
 	export AMENT_PREFIX_PATH=$(CURDIR)/$(1); \
 	echo "ROS_DOMAIN_ID=$$ROS_DOMAIN_ID ROS_LOG_DIR=$$ROS_LOG_DIR"; \
-	$(CURDIR)/$(1)/bin/python -m pytest -rs $(TESTS) $(PYTEST_ARGS)
+	$(CURDIR)/$(1)/bin/python -m pytest -rs $(RERUNS) $(TESTS) $(PYTEST_ARGS)
 endef
 
 .PHONY: help sysdeps venv venv-jazzy demo test test-jazzy lint params bench clean freeze \

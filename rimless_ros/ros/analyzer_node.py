@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -598,7 +599,16 @@ def main(args: Optional[List[str]] = None) -> int:
             finally:
                 node.destroy_node()
 
-    return run_node(body, cleanup, rclpy.try_shutdown)
+    status = run_node(body, cleanup, rclpy.try_shutdown)
+    if args is None:
+        # The process entry point (console script, python -m): everything the
+        # analyzer owns is closed and flushed above, so end without the
+        # interpreter's teardown, which could crash (SIGSEGV seen at exit under
+        # load, with the receiver's executor thread still referenced).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
 
 
 if __name__ == '__main__':
