@@ -68,11 +68,16 @@ def raw_publisher(duration):
     msg = wire.build_joint_state(0.0, 0.1, 0.2, 0.3)
     c0 = time.process_time()
     end = time.monotonic() + duration
-    k = 0
+    k = refused = 0
     while time.monotonic() < end:
-        pub.publish(msg)
+        try:
+            pub.publish(msg)
+        except Exception:  # noqa: B902 - rmw refused (full reliable history): dropped,
+            # as the simulator does (rclpy's RCLError has no public name)
+            refused += 1
         k += 1
-    print(json.dumps({'sent': k, 'cpu': time.process_time() - c0}), flush=True)
+    print(json.dumps({'sent': k - refused, 'refused': refused,
+                      'cpu': time.process_time() - c0}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -129,7 +134,10 @@ def bare_publisher(duration, burst):
 
     def tick():
         for msg in msgs:
-            pub.publish(msg)
+            try:
+                pub.publish(msg)
+            except Exception:  # noqa: B902 - refused, as in raw_publisher
+                sent[0] -= 1
         sent[0] += burst
     node.create_timer(TICK_PERIOD, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -179,8 +187,13 @@ def _self_cmd(mode, duration, *extra):
 
 
 def _last_json(child):
+    """Return the child's last stdout line as JSON; a clear error if it printed none."""
     child._out.seek(0)
-    return json.loads(child._out.read().decode().strip().splitlines()[-1])
+    lines = child._out.read().decode().strip().splitlines()
+    if not lines:
+        raise RuntimeError(f'{child.name} printed no result (exit status {child.poll()}): '
+                           f'{child.stderr_tail(5) or "no stderr"}')
+    return json.loads(lines[-1])
 
 
 def measure_raw(duration, publisher='--raw-pub', *extra):

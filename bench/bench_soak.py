@@ -181,7 +181,28 @@ def main():
         rate = steps / wall * 60.0  # impacts per minute
         print(f'{name:10s} {window[0][1] / 2 ** 20:8.1f}MB {window[-1][1] / 2 ** 20:8.1f}MB '
               f'{slope:+8.1f}kB/min {slope * 1024 / rate:+9.2f}B')
+    print_minutes(rss, args.warmup)
     return 0 if steps == analysed else 1
+
+
+def print_minutes(rss, warmup):
+    """Print each node's RSS at every whole minute and the slopes of both window halves.
+
+    A bounded history that is still filling shows as a first-half slope that the
+    second half does not repeat; a leak has the same slope in both halves.
+    """
+    names = list(rss)
+    print(f'{"t [min]":>8s} ' + ' '.join(f'{n + " [MB]":>15s}' for n in names))
+    last = -1
+    for i, (t, _) in enumerate(rss[names[0]]):
+        if int(t // 60) > last:
+            last = int(t // 60)
+            print(f'{t / 60:8.1f} ' + ' '.join(f'{rss[n][i][1] / 2 ** 20:15.2f}' for n in names))
+    for n in names:
+        window = [(t, r) for t, r in rss[n] if t >= warmup]
+        half = len(window) // 2
+        print(f'{n}: slope first half {slope_kb_per_min(window[:half]):+.1f} kB/min, '
+              f'second half {slope_kb_per_min(window[half:]):+.1f} kB/min')
 
 
 if __name__ == '__main__':
