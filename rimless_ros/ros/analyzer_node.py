@@ -22,8 +22,9 @@ transient_local, depth 1000: a late or restarted analyzer gets the run's impacts
   next to the closed forms, key by key; ``/diagnostics`` at 1 Hz (wall time).
 
 Joint states.  ``/joint_states`` is taken by a :class:`JointStateReceiver`
-(a node with that one subscription, spun in a thread of its own: rclpy's
-executor costs a wait-set cycle over all of a node's entities per message);
+(a node with that one subscription, on rclpy's C++ EventsExecutor in a thread
+of its own: the SingleThreadedExecutor costs a Python wait-set cycle over all
+of a node's entities per message);
 its subscription is raw (serialized CDR bytes, no Python message per
 sample) and its callback only appends the bytes to a
 :class:`~rimless_ros.ros.joint_state_buffer.JointStateBuffer` under a lock;
@@ -73,6 +74,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import (ExternalShutdownException, ShutdownException,
                              SingleThreadedExecutor)
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rimless_ros.core.pipeline import AnalysisPipeline
 from rimless_ros.core.step_analysis import ABS_FLOOR, ImpactAnalysis, REL_FLOOR
@@ -191,14 +193,20 @@ class JointStateReceiver:
     """
     The analyzer's ``/joint_states`` subscription, in a node and executor of its own.
 
-    rclpy's executor pays a whole wait-set cycle per message, in Python, over
-    every entity of its nodes (the analyzer has about twenty: parameter
-    services, timers, services, subscriptions).  This node has the one
-    subscription (no parameter services, no rosout, no /clock), so a message
-    costs a fraction of that; its executor spins in a daemon thread and hands
-    each message to ``callback`` there.  The topic is resolved by the owner
-    (its remappings apply); the node is named ``<owner>_joint_states``.
+    rclpy's SingleThreadedExecutor pays a whole wait-set cycle per message, in
+    Python, over every entity of its nodes (the analyzer has about twenty:
+    parameter services, timers, services, subscriptions).  This node has the
+    one subscription (no parameter services, no rosout, no /clock) on rclpy's
+    C++ ``EventsExecutor`` (``rclpy.experimental``, the same in Jazzy and
+    Kilted: no wait set per message; ~6x the messages per second of a
+    SingleThreadedExecutor in ``bench/bench_ros.py``'s setting), spun in a
+    daemon thread that hands each message to ``callback``.  The topic is
+    resolved by the owner (its remappings apply); the node is named
+    ``<owner>_joint_states``.
     """
+
+    SPIN_TIMEOUT = 0.1
+    """Longest wait [s] of one spin_once: how soon :meth:`close` is noticed."""
 
     def __init__(self, owner: Node, callback: Any) -> None:
         """Create the node and the subscription; start the receiver thread."""
@@ -217,30 +225,37 @@ class JointStateReceiver:
         self.node.create_subscription(
             JointState, owner.resolve_topic_name(topics.JOINT_STATES.name), callback, qos,
             raw=True)
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = EventsExecutor(context=self._context)
         self._executor.add_node(self.node)
+        self._closing = threading.Event()
         self._thread = threading.Thread(target=self._spin, name=self.node.get_name(),
                                         daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
+        # spin_once in a loop, not spin(): the loop sees close() within SPIN_TIMEOUT
+        # and the GIL is released while the C++ executor waits.
         try:
-            self._executor.spin()
+            while not self._closing.is_set() and self._context.ok():
+                self._executor.spin_once(timeout_sec=self.SPIN_TIMEOUT)
         except (ExternalShutdownException, ShutdownException):
             pass
         except Exception:  # noqa: B902
-            if self._context.ok():  # else: the requested shutdown (see main)
-                raise
+            if self._context.ok() and not self._closing.is_set():
+                raise  # else: the requested shutdown (see main)
 
     def close(self) -> None:
-        """Stop the thread (at most 5 s each step) and destroy the node once it is idle."""
-        self._executor.shutdown(timeout_sec=5.0)
+        """Stop the thread (at most 5 s) and destroy the node once it is idle."""
+        self._closing.set()
         self._thread.join(timeout=5.0)
         if not self._thread.is_alive():
             # Destroying a subscription that the receiver thread may still be
             # waiting on aborts the process (rcl): a busy thread keeps its node
             # until the process exits (it is a daemon thread).
-            self.node.destroy_node()
+            try:
+                self._executor.remove_node(self.node)
+            finally:
+                self.node.destroy_node()
 
 
 class AnalyzerNode(Node):
