@@ -137,8 +137,14 @@ def soak(c, minutes, every, warmup, burst):
                 break
             c.spin_for(0.5)
         n0 = len(c.counters)
-        c.spin_until(lambda: len(c.counters) >= min(n0 + 2, 5)
-                     and c.counters[-1] == c.counters[-2], TIMEOUT, 'final counters')
+        try:
+            c.spin_until(lambda: len(c.counters) >= min(n0 + 2, 5)
+                         and c.counters[-1] == c.counters[-2], TIMEOUT, 'final counters')
+        except RuntimeError:
+            a, b = (c.counters[-2:] + [{}, {}])[:2]
+            raise RuntimeError('final counters still change: ' + ', '.join(
+                f'{k} {a.get(k)} -> {b.get(k)}' for k in sorted(set(a) | set(b))
+                if a.get(k) != b.get(k))) from None
         return rss, steps, analysed, wall, c.counters[-1]
     finally:
         stop_all([sim, ana])

@@ -438,11 +438,6 @@ def _analyzer(params=None):
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(
-    os.path.realpath(sys.prefix).endswith('.venv-jazzy'), strict=False,
-    reason='rclpy 7.1.6 (Jazzy): after TimeSource raises on the negative /clock (caught and '
-           'counted, the analyzer goes on) the process can segfault at exit; seen once in CI, '
-           'open (issue 8)')
 def test_latched_bad_status_and_negative_clock_do_not_kill_the_analyzer():
     """A latched status with run_id 1e400 (and a /clock with sec < 0): alive, also restarted."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue

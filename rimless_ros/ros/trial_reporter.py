@@ -45,8 +45,9 @@ TRIAL_KEYS = (
 SETTLE_AFTER = 2.0
 """Wall seconds after which a status fall is decided without its missing impacts."""
 
-MAX_EARLY = 10000
-"""Most impacts kept for drawing while the terrain law is not known yet."""
+MAX_EARLY = topics.IMPACT_HISTORY.depth
+"""Most impacts kept for drawing while the terrain law is not known yet: the latched
+history a new subscriber receives before the first status (1000)."""
 
 LawKey = Tuple[float, float, float, str, float]
 """(alpha, phi_bar, sigma, model, theta_dot0 / omega) of a chain prediction."""
@@ -99,6 +100,10 @@ class TrialReporter:
         self._last_time = _float(values, 'time') or self._last_time
         if sigma > 0.0:
             self._set_law(values, sigma)
+        elif self._early:
+            # A run without terrain: the impacts kept for drawing its terrain never
+            # will be (memory: without this they stayed, MAX_EARLY records).
+            self._early = []
         if run_id and run_id != self._run_id:
             self._run_id = run_id
             phi = _float(values, 'phi')
