@@ -252,8 +252,13 @@ class JointStateReceiver:
             # Destroying a subscription that the receiver thread may still be
             # waiting on aborts the process (rcl): a busy thread keeps its node
             # until the process exits (it is a daemon thread).
+            # Only now, from this thread: rclpy's Executor.shutdown() called while
+            # another thread was inside its wait destroyed guard conditions that
+            # thread still used (the analyzer's old SIGSEGV in
+            # rcl_guard_condition_get_options, in the receiver thread, at exit).
             try:
                 self._executor.remove_node(self.node)
+                self._executor.shutdown(timeout_sec=1.0)
             finally:
                 self.node.destroy_node()
 
