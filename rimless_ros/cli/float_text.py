@@ -25,7 +25,7 @@ callers can lay several matrices side by side and remove all NULs at once
 from __future__ import annotations
 
 from fractions import Fraction
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -61,113 +61,178 @@ _LEAD = np.array([_word('\0' * 5 + (sign or '\0') + str(d))
                   for sign in ('', '-') for d in range(10)], dtype=np.uint64)
 """First word of a value: sign and d0 in bytes 5, 6 (index d0 + 10 for negative values)."""
 _POINT = np.uint64(_word('\0' * 7 + '.'))
-_SKIP = 5
+SKIP = 5
 """Leading bytes of the first word that are always NUL (not part of the output)."""
 _EXPONENT = np.array([_word(f'e{k:+03d}' if k else '') for k in range(_K_MIN, _K_MAX + 1)],
                      dtype=np.uint64)
 """Last word: 'e+XX' / 'e-XXX' for exponent k (index k - _K_MIN), nothing for k = 0."""
-_ASCII_ZEROS = np.uint64(0x3030303030303030)
-_BYTE_MASKS = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype=np.uint64)
-"""_BYTE_MASKS[k] keeps the k lowest bytes of a uint64 (the first k digits)."""
+_ASCII_WORD_ZEROS = 0x3030303030303030
+_BYTE_MASKS_SIGNED = np.array([(1 << (8 * k)) - 1 for k in range(8)] + [-1], dtype=np.int64)
+"""_BYTE_MASKS_SIGNED[k] keeps the k lowest bytes of an int64 word (the first k digits)."""
 
 
-def _split(a: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    c = _SPLIT * a
-    high = c - (c - a)
-    return high, a - high
+_P_HI_HIGH = _SPLIT * _P_HI - (_SPLIT * _P_HI - _P_HI)
+_P_HI_LOW = _P_HI - _P_HI_HIGH
+"""Dekker's split of the table's high parts (the 26-bit halves), computed once."""
 
 
 def _scaled_digits(ax: np.ndarray, e: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return n = round(ax * 10^(16 - e)) as int64 and whether ax * 10^(16 - e) < 10^16.
+    Return n = round(ax * 10^(16 - e)) as int64 and the rounding remainder.
 
-    n is within 0.5 + 1e-15 of the exact product (double-double arithmetic).
+    n is within 0.5 + 1e-15 of the exact product (double-double arithmetic);
+    the remainder (the product minus n, in [-0.5, 0.5] up to 1e-15) decides
+    whether a product that rounds to 10^16 is below it.
     """
-    k = 16 - e
-    hi, lo = _P_HI[k - _K_MIN], _P_LO[k - _K_MIN]
+    k = (16 - _K_MIN) - e
+    hi = _P_HI.take(k)
     p = ax * hi
-    a_hi, a_lo = _split(ax)
-    b_hi, b_lo = _split(hi)
+    c = ax * _SPLIT
+    a_hi = c - (c - ax)
+    a_lo = ax - a_hi
+    b_hi, b_lo = _P_HI_HIGH.take(k), _P_HI_LOW.take(k)
     err = ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
+    err += ax * _P_LO.take(k)
     q = np.rint(p)
-    rest = (p - q) + (err + ax * lo)
+    rest = (p - q) + err
     step = np.rint(rest)
-    n = q.astype(np.int64) + step.astype(np.int64)
-    below = (n < 10 ** 16) | ((n == 10 ** 16) & (rest - step < 0.0))
-    return n, below
+    n = q.astype(np.int64)
+    n += step.astype(np.int64)
+    rest -= step
+    return n, rest
 
 
 def format_floats(x: np.ndarray) -> np.ndarray:
     """Return the text of every value of 1-D ``x`` as a NUL-padded (n, WIDTH) uint8 matrix."""
+    return format_words(x).view(np.uint8)[:, SKIP:SKIP + WIDTH]
+
+
+_SPECIAL = (b'nan', b'inf', b'-inf', b'0', b'-0')
+
+
+def _special_words() -> np.ndarray:
+    words = np.zeros((len(_SPECIAL) + 1, 4), dtype=np.uint64)
+    for k, text in enumerate(_SPECIAL):
+        words.view(np.uint8)[k, SKIP:SKIP + len(text)] = np.frombuffer(text, np.uint8)
+    return words
+
+
+_SPECIAL_WORDS = _special_words()
+"""The words of :data:`_SPECIAL` (and a row of zeros for values that use repr)."""
+
+
+def format_words(x: np.ndarray, out: Optional[np.ndarray] = None, end: bytes = b'') -> np.ndarray:
+    """
+    Return the text of every value of 1-D ``x`` as an (n, 4) uint64 matrix.
+
+    Its bytes (row after row) are those of :func:`format_floats` with
+    :data:`SKIP` NULs before and 3 after each text, the first of which is
+    ``end`` (one byte, e.g. a separator) if given.  ``out``, if given, is an
+    (n, 4) uint64 array (e.g. a strided view into a wider NUL-padded row
+    layout, see :mod:`rimless_ros.cli.sweep`) that receives the words.
+    """
     x = np.asarray(x, dtype=float).ravel()
+    if out is None:
+        out = np.empty((x.size, 4), dtype=np.uint64)
+    end_word = np.uint64(int.from_bytes(end, 'little') << (8 * (SKIP + WIDTH - 24)))
     ax = np.abs(x)
-    regular = np.isfinite(x) & (ax >= 1e-280) & (ax <= 1e280)
+    regular = (ax >= 1e-280) & (ax <= 1e280)  # False for nan, inf and 0
     if regular.all():
-        return _format_regular(x)
-    out = np.zeros((x.size, WIDTH), dtype=np.uint8)
-    idx = np.flatnonzero(regular)
-    if idx.size:
-        out[idx] = _format_regular(x[idx])
-    special = ~regular
-    if special.any():
-        for mask, text in ((np.isnan(x), b'nan'), (x == np.inf, b'inf'),
-                           (x == -np.inf, b'-inf'), ((x == 0.0) & ~np.signbit(x), b'0'),
-                           ((x == 0.0) & np.signbit(x), b'-0')):
-            out[mask, :len(text)] = np.frombuffer(text, dtype=np.uint8)
-        # Finite magnitudes outside [1e-280, 1e280] (subnormals, near overflow): rare.
-        for k in np.flatnonzero(special & np.isfinite(x) & (x != 0.0)).tolist():
-            raw = np.frombuffer(repr(float(x[k])).encode(), dtype=np.uint8)
-            out[k, :raw.size] = raw
+        _format_regular(x, ax, out, end_word)
+        return out
+    idx = np.flatnonzero(~regular)
+    special = x[idx]
+    x = x.copy()
+    x[idx] = 1.0
+    _format_regular(x, np.abs(x), out, end_word)
+    code = np.full(idx.size, len(_SPECIAL), dtype=np.intp)  # repr (subnormal, huge)
+    for k, mask in enumerate((np.isnan(special), special == np.inf, special == -np.inf,
+                              (special == 0.0) & ~np.signbit(special),
+                              (special == 0.0) & np.signbit(special))):
+        code[mask] = k
+    table = _SPECIAL_WORDS.copy()
+    table[:, 3] |= end_word
+    out[idx] = table.take(code, axis=0)
+    # Finite magnitudes outside [1e-280, 1e280] (subnormals, near overflow): rare.
+    text = out.view(np.uint8)
+    rare = code == len(_SPECIAL)
+    for k, value in zip(idx[rare].tolist(), special[rare].tolist()):
+        raw = np.frombuffer(repr(value).encode(), dtype=np.uint8)
+        text[k, SKIP:SKIP + raw.size] = raw
     return out
 
 
-def _format_regular(x: np.ndarray) -> np.ndarray:
-    ax = np.abs(x)
+def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
+                    end_word: np.uint64) -> None:
+    """Write to ``out`` the words of values with 1e-280 <= ``ax`` = abs(``x``) <= 1e280."""
     e = np.floor(np.log10(ax)).astype(np.int64)
-    n, below = _scaled_digits(ax, e)
-    for _ in range(3):  # log10 may be one off next to powers of ten: fix the exponent
-        # Rounded up to 10^17 from below: 1.0000000000000000 x 10^(e+1), exactly.
-        up = n == 10 ** 17
+    n, rest = _scaled_digits(ax, e)
+    # log10 may be one off next to powers of ten (n outside [10^16, 10^17)),
+    # and a product may round up to 10^17 (that is 1.0000000000000000 x
+    # 10^(e+1), exactly): fix those few values.
+    bad = np.flatnonzero((n <= 10 ** 16) | (n >= 10 ** 17))
+    if bad.size:
+        n_bad, e_bad = _fix_exponent(ax[bad], e[bad], n[bad], rest[bad])
+        n[bad] = n_bad
+        e[bad] = e_bad
+    # n = d0 d1...d8 d9...d16: d0 alone, then two 8-digit groups, each turned
+    # into its 8 ASCII bytes at once (SWAR: lane-wise division by 10^4, 100,
+    # 10 with multiply-shift, exact for these ranges).  Integer division by a
+    # constant is cheap in numpy (libdivide); ``%`` and unsigned take() are not.
+    high = n // 10 ** 8
+    d0 = high // 10 ** 8
+    x1 = _eight_digits(high - d0 * 10 ** 8)
+    x2 = _eight_digits(n - high * 10 ** 8)
+    kept2 = _significant_bytes(x2)
+    kept1 = np.maximum(_significant_bytes(x1), (kept2 > 0) * 8)
+    d0 += 10 * (x < 0.0)
+    out[:, 0] = _LEAD.take(d0) | (kept1 > 0) * _POINT
+    x1 += _ASCII_WORD_ZEROS
+    x1 &= _BYTE_MASKS_SIGNED.take(kept1)
+    out[:, 1] = x1
+    x2 += _ASCII_WORD_ZEROS
+    x2 &= _BYTE_MASKS_SIGNED.take(kept2)
+    out[:, 2] = x2
+    e -= _K_MIN
+    out[:, 3] = (_EXPONENT | end_word).take(e) if end_word else _EXPONENT.take(e)
+
+
+def _fix_exponent(ax: np.ndarray, e: np.ndarray, n: np.ndarray,
+                  rest: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Return (n, e) with 10^16 <= n < 10^17 for values whose exponent e was off."""
+    for _ in range(4):
+        below = (n < 10 ** 16) | ((n == 10 ** 16) & (rest < 0.0))
+        up = n == 10 ** 17  # rounded up from below 10^17: 1.0000000000000000 x 10^(e+1)
         n[up] = 10 ** 16
         e = e + up
         redo = below | (n > 10 ** 17)
         if not redo.any():
             break
         e = e + (n > 10 ** 17) - below
-        n[redo], below[redo] = _scaled_digits(ax[redo], e[redo])
-    # n = d0 d1...d8 d9...d16: d0 alone, then two 8-digit groups, each turned
-    # into its 8 ASCII bytes at once (SWAR: lane-wise division by 10^4, 100,
-    # 10 with multiply-shift, exact for these ranges).
-    d0 = n // 10 ** 16
-    rest = n - d0 * 10 ** 16
-    m1 = (rest // 10 ** 8).astype(np.uint64)
-    m2 = (rest - (rest // 10 ** 8) * 10 ** 8).astype(np.uint64)
-    x1, x2 = _eight_digits(m1), _eight_digits(m2)
-    kept2 = 8 - _trailing_zero_bytes(x2)
-    kept1 = np.where(kept2 > 0, 8, 8 - _trailing_zero_bytes(x1))
-    out = np.zeros((x.size, 4), dtype=np.uint64)
-    out[:, 0] = _LEAD.take(d0 + 10 * (x < 0.0)) | (kept1 > 0) * _POINT
-    out[:, 1] = (x1 + _ASCII_ZEROS) & _BYTE_MASKS.take(kept1)
-    out[:, 2] = (x2 + _ASCII_ZEROS) & _BYTE_MASKS.take(kept2)
-    out[:, 3] = _EXPONENT.take(e - _K_MIN)
-    return out.view(np.uint8)[:, _SKIP:_SKIP + WIDTH]
+        n[redo], rest[redo] = _scaled_digits(ax[redo], e[redo])
+    return n, e
 
 
 def _eight_digits(v: np.ndarray) -> np.ndarray:
-    """Return the 8 decimal digit values of v < 10^8 (uint64) as bytes, first digit lowest."""
-    x = v // np.uint64(10000) | (v % np.uint64(10000)) << np.uint64(32)
-    q = ((x * np.uint64(10486)) >> np.uint64(20)) & np.uint64(0x0000007F0000007F)  # // 100
-    x = q | (x - q * np.uint64(100)) << np.uint64(16)
-    q = ((x * np.uint64(103)) >> np.uint64(10)) & np.uint64(0x000F000F000F000F)  # // 10
-    return q | (x - q * np.uint64(10)) << np.uint64(8)
+    """Return the 8 decimal digit values of v < 10^8 (int64) as bytes, first digit lowest."""
+    q = v // 10000
+    x = q | (v - q * 10000) << 32
+    q = ((x * 10486) >> 20) & 0x0000007F0000007F  # // 100 in each 32-bit lane
+    x = q | (x - q * 100) << 16
+    q = ((x * 103) >> 10) & 0x000F000F000F000F  # // 10 in each 16-bit lane
+    return q | (x - q * 10) << 8
 
 
-def _trailing_zero_bytes(x: np.ndarray) -> np.ndarray:
-    """Return how many of the last digits (highest bytes) of :func:`_eight_digits` are 0."""
-    count = (x == 0).astype(np.int64)
-    for k in range(1, 8):  # below 2^(8k): bytes k ... 7 are zero
-        count += x < np.uint64(1 << (8 * k))
-    return count
+def _significant_bytes(x: np.ndarray) -> np.ndarray:
+    """
+    Return how many of the first digits of :func:`_eight_digits` are kept (8 - trailing zeros).
+
+    The highest nonzero byte m holds a digit <= 9, so 2^(8m) <= x < 2^(8m + 4)
+    and the binary exponent of float(x) is 8m ... 8m + 3 (no rounding reaches
+    2^(8m + 4)): m + 1 = (exponent + 8) // 8, and 0 for x = 0 (biased exponent 0).
+    """
+    biased = x.astype(np.float64).view(np.int64) >> 52
+    return np.maximum(biased - 1015, 0) >> 3
 
 
 def pack(matrix: np.ndarray) -> np.ndarray:

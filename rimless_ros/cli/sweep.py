@@ -47,7 +47,10 @@ COMPUTE_CHUNK_CELLS = 200_000
 """Cells per :func:`theory.sweep` call (bounds its temporaries)."""
 
 CSV_CHUNK_CELLS = 16_384
-"""Cells formatted per CSV chunk (about 3.4 MB of text buffer, cache-friendly)."""
+"""Cells formatted per CSV chunk (about 3 MB of text buffer, cache-friendly)."""
+
+CSV_THREADS = 2
+"""Threads that lay out CSV chunks while the calling thread writes them."""
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -174,48 +177,92 @@ def write_npz(path: str, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.
 
 
 def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
-              maps: Dict[str, np.ndarray]) -> None:
+              maps: Dict[str, np.ndarray], threads: int = CSV_THREADS) -> None:
     """
     Write the long-format CSV: a header, then one row per cell (alpha-major).
 
     Columns: alpha, phi, the :data:`SWEEP_FIELDS` (walks_* as 0/1).  Each
     value is formatted once: the alpha and phi columns and the 1-D maps per
     grid line, the 2-D float maps per chunk of :data:`CSV_CHUNK_CELLS` cells
-    (:func:`float_text.format_floats`); the rows are laid out as one NUL-padded
-    byte matrix per chunk and written without the padding.
+    (:func:`float_text.format_words`); the rows of a chunk are laid out as one
+    NUL-padded byte matrix (from a template that holds the phi texts and the
+    separators) and written without the padding.  ``threads`` workers lay out
+    the chunks while this thread writes them in order (numpy releases the GIL
+    in its loops, the file write in the system call); at most
+    2 x ``threads`` chunks are in flight, and the bytes do not depend on
+    ``threads``.
     """
     from rimless_ros.cli import float_text
     fh.write((','.join(('alpha', 'phi') + SWEEP_FIELDS) + '\n').encode())
-    w = float_text.WIDTH
     na, nph = len(alpha), len(phi)
-    # Per grid line: alpha, phi and the 1-D maps, formatted once and packed to
-    # their longest text (fewer bytes to lay out and to strip of NULs).
-    packed = [float_text.pack(float_text.format_floats(v))
-              for v in [alpha, phi] + [maps[k] for k in ALPHA_FIELDS]]
-    widths = [t.shape[1] for t in packed] + [w, w, w, 1, 1]
-    starts = np.concatenate(([0], np.cumsum(np.array(widths) + 1)))
-    width = int(starts[-1])
-    template = np.zeros(width, dtype=np.uint8)
-    template[starts[1:] - 1] = ord(',')
-    template[-1] = ord('\n')
-    slot = dict(zip(('alpha', 'phi') + SWEEP_FIELDS, zip(starts[:-1].tolist(), widths)))
+    layout = _CsvLayout(alpha, phi, maps)
     rows = max(1, CSV_CHUNK_CELLS // nph)  # whole grid lines per block ...
     cols = min(nph, CSV_CHUNK_CELLS)        # ... or part of one, for very long lines
-    for i0 in range(0, na, rows):
-        i1 = min(na, i0 + rows)
-        for j0 in range(0, nph, cols):
-            j1 = min(nph, j0 + cols)
-            block = np.empty((i1 - i0, j1 - j0, width), dtype=np.uint8)
-            block[...] = template
-            for key, text in zip(('alpha',) + ALPHA_FIELDS, packed[:1] + packed[2:]):
-                at, size = slot[key]
-                block[:, :, at:at + size] = text[i0:i1, None, :]
-            at, size = slot['phi']
-            block[:, :, at:at + size] = packed[1][None, j0:j1, :]
-            for key in ('F', 't_star', 't_nonlinear'):
-                at, size = slot[key]
-                text = float_text.format_floats(maps[key][i0:i1, j0:j1])
-                block[:, :, at:at + size] = text.reshape(i1 - i0, j1 - j0, w)
-            for key in ('walks_linear', 'walks_nonlinear'):
-                block[:, :, slot[key][0]] = maps[key][i0:i1, j0:j1] + ord('0')
-            fh.write(float_text.compact(block))
+
+    def chunk(i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+        block = np.empty((i1 - i0, j1 - j0, layout.width), dtype=np.uint8)
+        block[...] = layout.template[j0:j1]
+        block[:, :, layout.alpha] = layout.alpha_text[i0:i1, None, :]
+        block[:, :, layout.lines] = layout.lines_text[i0:i1, None, :]
+        words = block.reshape(-1, layout.width).view(np.uint64)
+        for key, at in zip(('F', 't_star', 't_nonlinear'), layout.float_words):
+            float_text.format_words(maps[key][i0:i1, j0:j1], out=words[:, at:at + 4],
+                                    end=b',')
+        for key, at in zip(('walks_linear', 'walks_nonlinear'), layout.walks):
+            block[:, :, at] = maps[key][i0:i1, j0:j1]
+            block[:, :, at] += ord('0')
+        flat = block.reshape(-1)
+        return flat[flat != 0]
+
+    spans = [(i0, min(na, i0 + rows), j0, min(nph, j0 + cols))
+             for i0 in range(0, na, rows) for j0 in range(0, nph, cols)]
+    if threads <= 1:
+        for span in spans:
+            fh.write(chunk(*span))
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix='sweep-csv') as pool:
+        pending: deque = deque()
+        for span in spans:
+            if len(pending) >= 2 * threads:
+                fh.write(pending.popleft().result())
+            pending.append(pool.submit(chunk, *span))
+        while pending:
+            fh.write(pending.popleft().result())
+
+
+class _CsvLayout:
+    """
+    The NUL-padded byte layout of a CSV row (see :func:`write_csv`).
+
+    Bytes: the texts of alpha, phi and the 1-D maps (each packed to its
+    longest text) with their commas, NULs up to a multiple of 8 bytes, then
+    F, t_star, t_nonlinear as 4 uint64 words each (written in place by
+    :func:`float_text.format_words`, each with its comma), then one word
+    ``w,w`` and the newline.  The ``template`` holds the commas, the newline
+    and phi_j.
+    """
+
+    def __init__(self, alpha: np.ndarray, phi: np.ndarray,
+                 maps: Dict[str, np.ndarray]) -> None:
+        from rimless_ros.cli import float_text
+        texts = [float_text.pack(float_text.format_floats(v))
+                 for v in [alpha, phi] + [maps[k] for k in ALPHA_FIELDS]]
+        comma = np.full((len(alpha), 1), ord(','), dtype=np.uint8)
+        self.alpha_text = texts[0]
+        # phi_min_linear, phi_min_nonlinear, phi_max: one field of the grid line.
+        self.lines_text = np.concatenate([texts[2], comma, texts[3], comma, texts[4]], axis=1)
+        wa, wp, wl = texts[0].shape[1], texts[1].shape[1], self.lines_text.shape[1]
+        self.alpha = slice(0, wa)
+        phi_slot = slice(wa + 1, wa + 1 + wp)
+        self.lines = slice(phi_slot.stop + 1, phi_slot.stop + 1 + wl)
+        head = 8 * -(-(self.lines.stop + 1) // 8)
+        self.float_words = [head // 8 + 4 * k for k in range(3)]
+        tail = head + 3 * 32
+        self.walks = [tail, tail + 2]
+        self.width = tail + 8
+        self.template = np.zeros((len(phi), self.width), dtype=np.uint8)
+        self.template[:, [wa, phi_slot.stop, self.lines.stop, tail + 1]] = ord(',')
+        self.template[:, tail + 3] = ord('\n')
+        self.template[:, phi_slot] = texts[1]
