@@ -66,9 +66,12 @@ SKIP = 5
 _EXPONENT = np.array([_word(f'e{k:+03d}' if k else '') for k in range(_K_MIN, _K_MAX + 1)],
                      dtype=np.uint64)
 """Last word: 'e+XX' / 'e-XXX' for exponent k (index k - _K_MIN), nothing for k = 0."""
-_ASCII_WORD_ZEROS = 0x3030303030303030
-_BYTE_MASKS_SIGNED = np.array([(1 << (8 * k)) - 1 for k in range(8)] + [-1], dtype=np.int64)
-"""_BYTE_MASKS_SIGNED[k] keeps the k lowest bytes of an int64 word (the first k digits)."""
+_STRIP = 10 ** 4
+_QUADS = np.array([_word(f'{q:04d}') for q in range(_STRIP)]
+                  + [_word(f'{q:04d}'.rstrip('0')) for q in range(_STRIP)], dtype=np.uint64)
+"""4 ASCII digits of q (index q < 10^4), or with trailing zeros stripped (index q + _STRIP)."""
+_QUADS_HIGH = _QUADS << np.uint64(32)
+"""The same in the 4 high bytes of the word."""
 
 
 _P_HI_HIGH = _SPLIT * _P_HI - (_SPLIT * _P_HI - _P_HI)
@@ -175,24 +178,27 @@ def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
         n_bad, e_bad = _fix_exponent(ax[bad], e[bad], n[bad], rest[bad])
         n[bad] = n_bad
         e[bad] = e_bad
-    # n = d0 d1...d8 d9...d16: d0 alone, then two 8-digit groups, each turned
-    # into its 8 ASCII bytes at once (SWAR: lane-wise division by 10^4, 100,
-    # 10 with multiply-shift, exact for these ranges).  Integer division by a
-    # constant is cheap in numpy (libdivide); ``%`` and unsigned take() are not.
+    # n = d0 d1...d8 d9...d16 = d0, then four 4-digit groups q1..q4; each
+    # group's 4 ASCII bytes come from a table (:data:`_QUADS`), trailing
+    # zeros stripped where all the digits after it are 0.  Integer division
+    # by a constant is cheap in numpy (libdivide); ``%`` is not.
     high = n // 10 ** 8
     d0 = high // 10 ** 8
-    x1 = _eight_digits(high - d0 * 10 ** 8)
-    x2 = _eight_digits(n - high * 10 ** 8)
-    kept2 = _significant_bytes(x2)
-    kept1 = np.maximum(_significant_bytes(x1), (kept2 > 0) * 8)
+    m1 = high - d0 * 10 ** 8
+    m2 = n - high * 10 ** 8
+    q1 = m1 // 10 ** 4
+    q2 = m1 - q1 * 10 ** 4
+    q3 = m2 // 10 ** 4
+    q4 = m2 - q3 * 10 ** 4
+    tail_zero = (m2 == 0) * _STRIP  # the last 8 digits are 0
+    q4 += _STRIP
+    q3 += (q4 == _STRIP) * _STRIP
+    q1 += (q2 == 0) * tail_zero
+    q2 += tail_zero
     d0 += 10 * (x < 0.0)
-    out[:, 0] = _LEAD.take(d0) | (kept1 > 0) * _POINT
-    x1 += _ASCII_WORD_ZEROS
-    x1 &= _BYTE_MASKS_SIGNED.take(kept1)
-    out[:, 1] = x1
-    x2 += _ASCII_WORD_ZEROS
-    x2 &= _BYTE_MASKS_SIGNED.take(kept2)
-    out[:, 2] = x2
+    out[:, 0] = _LEAD.take(d0) | ((m1 | m2) != 0) * _POINT
+    np.bitwise_or(_QUADS.take(q1), _QUADS_HIGH.take(q2), out=out[:, 1])
+    np.bitwise_or(_QUADS.take(q3), _QUADS_HIGH.take(q4), out=out[:, 2])
     e -= _K_MIN
     out[:, 3] = (_EXPONENT | end_word).take(e) if end_word else _EXPONENT.take(e)
 
@@ -211,28 +217,6 @@ def _fix_exponent(ax: np.ndarray, e: np.ndarray, n: np.ndarray,
         e = e + (n > 10 ** 17) - below
         n[redo], rest[redo] = _scaled_digits(ax[redo], e[redo])
     return n, e
-
-
-def _eight_digits(v: np.ndarray) -> np.ndarray:
-    """Return the 8 decimal digit values of v < 10^8 (int64) as bytes, first digit lowest."""
-    q = v // 10000
-    x = q | (v - q * 10000) << 32
-    q = ((x * 10486) >> 20) & 0x0000007F0000007F  # // 100 in each 32-bit lane
-    x = q | (x - q * 100) << 16
-    q = ((x * 103) >> 10) & 0x000F000F000F000F  # // 10 in each 16-bit lane
-    return q | (x - q * 10) << 8
-
-
-def _significant_bytes(x: np.ndarray) -> np.ndarray:
-    """
-    Return how many of the first digits of :func:`_eight_digits` are kept (8 - trailing zeros).
-
-    The highest nonzero byte m holds a digit <= 9, so 2^(8m) <= x < 2^(8m + 4)
-    and the binary exponent of float(x) is 8m ... 8m + 3 (no rounding reaches
-    2^(8m + 4)): m + 1 = (exponent + 8) // 8, and 0 for x = 0 (biased exponent 0).
-    """
-    biased = x.astype(np.float64).view(np.int64) >> 52
-    return np.maximum(biased - 1015, 0) >> 3
 
 
 def pack(matrix: np.ndarray) -> np.ndarray:
