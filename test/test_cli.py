@@ -352,6 +352,88 @@ def test_float_text_reads_back_to_the_same_floats():
                          '1e+17', '9.9999999999999984e+16']
 
 
+def _documented_text(v):
+    """Return the text float_text documents: C's '%.16e' digits, no trailing zeros, no e+00."""
+    v = float(v)
+    if math.isnan(v):
+        return 'nan'
+    if math.isinf(v):
+        return 'inf' if v > 0 else '-inf'
+    if v == 0.0:
+        return '-0' if math.copysign(1.0, v) < 0 else '0'
+    if not 1e-280 <= abs(v) <= 1e280:
+        return repr(v)
+    mantissa, exponent = ('%.16e' % v).split('e')
+    mantissa = mantissa.rstrip('0').rstrip('.')
+    return mantissa if int(exponent) == 0 else f'{mantissa}e{exponent}'
+
+
+def _float_samples():
+    rng = np.random.default_rng(11)
+    return np.concatenate([
+        rng.standard_normal(5000) * 10.0 ** rng.integers(-300, 300, 5000),
+        np.frombuffer(rng.bytes(8 * 5000), dtype=np.float64),  # any bit pattern
+        rng.integers(0, 10 ** 6, 3000) / 1000.0,  # many trailing zeros
+        10.0 ** np.arange(-300, 301),
+        [0.0, -0.0, math.nan, math.inf, -math.inf, 5e-324, -1e300, 2.5, 1e16, 1e17]])
+
+
+def test_float_text_words_in_place_with_a_separator():
+    from rimless_ros.cli import float_text
+    x = _float_samples()
+    assert [_documented_text(v) for v in x[-10:]] == [
+        '0', '-0', 'nan', 'inf', '-inf', '5e-324', '-1e+300', '2.5', '1e+16', '1e+17']
+    # Words 1-4 of 6 per row (a strided view, as in the sweep CSV rows); the
+    # words around them must stay as they were.
+    rows = np.zeros((x.size, 6), dtype=np.uint64)
+    rows[:, 5] = ord('\n')
+    words = float_text.format_words(x, out=rows[:, 1:5], end=b',')
+    assert words.base is rows.base or words.base is rows
+    assert (rows[:, 0] == 0).all() and (rows[:, 5] == ord('\n')).all()
+    text = float_text.compact(rows.view(np.uint8)).decode().splitlines()
+    assert text == [_documented_text(v) + ',' for v in x]
+    assert np.array_equal(np.array([float(t[:-1]) for t in text]), x, equal_nan=True)
+    # Without out/end: the same texts as format_floats.
+    plain = float_text.format_words(x).view(np.uint8)[:, float_text.SKIP:]
+    assert np.array_equal(plain[:, :float_text.WIDTH], float_text.format_floats(x))
+    assert not plain[:, float_text.WIDTH:].any()
+
+
+def test_sweep_csv_text_does_not_depend_on_chunks_or_threads(tmp_path, monkeypatch):
+    import io
+    from rimless_ros.cli import sweep
+    alpha = np.linspace(0.01, math.pi / 2 - 0.01, 13)
+    phi = np.linspace(0.001, 1.0, 11)
+    maps = sweep.compute_maps(alpha, phi, math.sqrt(9.81))
+    assert np.isnan(maps['t_star']).any() and maps['walks_linear'].any()
+    maps['F'][0, :5] = [-2.5, 0.0, -0.0, math.inf, 5e-324]
+    maps['t_star'][1, :3] = [math.nan, -math.inf, 1e300]
+    lines = [','.join(('alpha', 'phi') + sweep.SWEEP_FIELDS)]
+    for i, a in enumerate(alpha):
+        for j, p in enumerate(phi):
+            lines.append(','.join(
+                [_documented_text(a), _documented_text(p)]
+                + [_documented_text(maps[k][i]) for k in sweep.ALPHA_FIELDS]
+                + [_documented_text(maps[k][i, j]) for k in ('F', 't_star', 't_nonlinear')]
+                + [str(int(maps[k][i, j])) for k in ('walks_linear', 'walks_nonlinear')]))
+    expected = ('\n'.join(lines) + '\n').encode()
+    # Whole grid lines per chunk, several lines, parts of lines (7 < 11 cells).
+    for cells, threads in ((sweep.CSV_CHUNK_CELLS, 1), (sweep.CSV_CHUNK_CELLS, 2),
+                           (7, 1), (7, 3), (40, 2), (1, 2)):
+        monkeypatch.setattr(sweep, 'CSV_CHUNK_CELLS', cells)
+        memory = io.BytesIO()
+        sweep.write_csv(memory, alpha, phi, maps, threads=threads)
+        assert memory.getvalue() == expected, (cells, threads)
+        path = tmp_path / f'm{cells}-{threads}.csv'
+        with open(path, 'wb') as fh:
+            sweep.write_csv(fh, alpha, phi, maps, threads=threads)
+        assert path.read_bytes() == expected, (cells, threads)
+    # The write-back hint is used for a regular file on Linux, never for memory.
+    with open(tmp_path / 'x.csv', 'wb') as fh:
+        assert (sweep._Writeback(fh).fd is not None) == sys.platform.startswith('linux')
+    assert sweep._Writeback(io.BytesIO()).fd is None
+
+
 def test_impact_lines_mixed_directions_and_non_finite_values_stay_strict_json():
     from rimless_ros.cli.simulate import impact_lines
     chunk = {'step': np.array([1, 2, 3]), 'time': np.array([0.1, 0.2, 0.3]),

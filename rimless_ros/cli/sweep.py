@@ -20,7 +20,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from typing import Any, BinaryIO, Dict, List, Optional
+import stat
+import sys
+from typing import Any, BinaryIO, Deque, Dict, List, Optional
 
 import numpy as np
 
@@ -216,20 +218,74 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
 
     spans = [(i0, min(na, i0 + rows), j0, min(nph, j0 + cols))
              for i0 in range(0, na, rows) for j0 in range(0, nph, cols)]
+    out = _Writeback(fh)
     if threads <= 1:
         for span in spans:
-            fh.write(chunk(*span))
+            out.write(chunk(*span))
         return
     from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import Future, ThreadPoolExecutor
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix='sweep-csv') as pool:
-        pending: deque = deque()
+        pending: Deque[Future] = deque()
         for span in spans:
             if len(pending) >= 2 * threads:
-                fh.write(pending.popleft().result())
+                out.write(pending.popleft().result())
             pending.append(pool.submit(chunk, *span))
         while pending:
-            fh.write(pending.popleft().result())
+            out.write(pending.popleft().result())
+
+
+class _Writeback:
+    """
+    Write chunks to a binary file and start the kernel's write-back of each.
+
+    On Linux, ``sync_file_range(SYNC_FILE_RANGE_WRITE)`` after each chunk
+    (without waiting for it) keeps the dirty page cache of a large CSV small
+    and does the block allocation as the file grows, in this thread, instead
+    of all at once in ``close()`` (ext4 flushes a truncated and rewritten
+    file there) or when the kernel throttles the writer.  Elsewhere, or for
+    a pipe or an in-memory file, it only writes.
+    """
+
+    def __init__(self, fh: BinaryIO) -> None:
+        self.fh = fh
+        self.fd: Optional[int] = None
+        self.pos = 0
+        sync_file_range = _sync_file_range()
+        if sync_file_range is None:
+            return
+        try:
+            fd, pos = fh.fileno(), fh.tell()
+            regular = stat.S_ISREG(os.fstat(fd).st_mode)
+        except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both
+            return
+        if regular:
+            self.fd, self.pos, self.sync_file_range = fd, pos, sync_file_range
+
+    def write(self, data: np.ndarray) -> None:
+        """Write ``data`` (a uint8 array) and start its write-back."""
+        self.fh.write(data)
+        if self.fd is not None:
+            self.sync_file_range(self.fd, self.pos, data.nbytes, _SYNC_FILE_RANGE_WRITE)
+            self.pos += data.nbytes
+
+
+_SYNC_FILE_RANGE_WRITE = 2
+"""From <fcntl.h>: start write-out of the range's dirty pages, do not wait."""
+
+
+def _sync_file_range() -> Any:
+    """Return libc's ``sync_file_range`` (ctypes, releases the GIL), or None off Linux."""
+    if not sys.platform.startswith('linux'):
+        return None
+    import ctypes
+    try:
+        function = ctypes.CDLL(None, use_errno=True).sync_file_range
+    except (AttributeError, OSError):
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
+    function.restype = ctypes.c_int
+    return function
 
 
 class _CsvLayout:
