@@ -397,6 +397,8 @@ def test_float_text_words_in_place_with_a_separator():
     plain = float_text.format_words(x).view(np.uint8)[:, float_text.SKIP:]
     assert np.array_equal(plain[:, :float_text.WIDTH], float_text.format_floats(x))
     assert not plain[:, float_text.WIDTH:].any()
+    assert float_text.format_words(np.array([])).shape == (0, 4)
+    assert float_text.format_floats(np.array([])).shape == (0, float_text.WIDTH)
 
 
 def test_sweep_csv_text_does_not_depend_on_chunks_or_threads(tmp_path, monkeypatch):

@@ -139,11 +139,12 @@ def format_words(x: np.ndarray, out: Optional[np.ndarray] = None, end: bytes = b
         out = np.empty((x.size, 4), dtype=np.uint64)
     end_word = np.uint64(int.from_bytes(end, 'little') << (8 * (SKIP + WIDTH - 24)))
     ax = np.abs(x)
-    regular = (ax >= 1e-280) & (ax <= 1e280)  # False for nan, inf and 0
-    if regular.all():
+    if not x.size:
+        return out
+    if ax.min() >= 1e-280 and ax.max() <= 1e280:  # False with a nan
         _format_regular(x, ax, out, end_word)
         return out
-    idx = np.flatnonzero(~regular)
+    idx = np.flatnonzero(~((ax >= 1e-280) & (ax <= 1e280)))  # nan, inf, 0 and the rare
     special = x[idx]
     x = x.copy()
     x[idx] = 1.0
@@ -173,8 +174,8 @@ def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
     # log10 may be one off next to powers of ten (n outside [10^16, 10^17)),
     # and a product may round up to 10^17 (that is 1.0000000000000000 x
     # 10^(e+1), exactly): fix those few values.
-    bad = np.flatnonzero((n <= 10 ** 16) | (n >= 10 ** 17))
-    if bad.size:
+    if n.min() <= 10 ** 16 or n.max() >= 10 ** 17:
+        bad = np.flatnonzero((n <= 10 ** 16) | (n >= 10 ** 17))
         n_bad, e_bad = _fix_exponent(ax[bad], e[bad], n[bad], rest[bad])
         n[bad] = n_bad
         e[bad] = e_bad
@@ -195,7 +196,8 @@ def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
     q3 += (q4 == _STRIP) * _STRIP
     q1 += (q2 == 0) * tail_zero
     q2 += tail_zero
-    d0 += 10 * (x < 0.0)
+    if x.min() < 0.0:
+        d0 += 10 * (x < 0.0)
     out[:, 0] = _LEAD.take(d0) | ((m1 | m2) != 0) * _POINT
     np.bitwise_or(_QUADS.take(q1), _QUADS_HIGH.take(q2), out=out[:, 1])
     np.bitwise_or(_QUADS.take(q3), _QUADS_HIGH.take(q4), out=out[:, 2])
