@@ -19,7 +19,13 @@ Python's ``repr``.
 The text is returned as a (n, :data:`WIDTH`) uint8 matrix padded with NUL
 bytes anywhere (:func:`pack` shrinks one to the longest text), so that
 callers can lay several matrices side by side and remove all NULs at once
-(:func:`compact`).
+(:func:`compact`).  :func:`format_words` gives the same text as 4 uint64
+words per value (:data:`SKIP` NULs, the text, then an optional separator
+byte), written in place into a caller's row layout: the ``rimless sweep``
+CSV writer formats straight into its rows that way, saving a copy.  The
+digits are built in about 80 numpy passes: the double-double product, then
+four 4-digit groups looked up in a table of their ASCII bytes (with and
+without trailing zeros).
 """
 
 from __future__ import annotations

@@ -9,7 +9,9 @@ computed:
   for ``np.savez_compressed``), plus a ``.json`` summary;
 * ``.csv``: long format, one row per cell, built by a vectorized formatter
   (:mod:`rimless_ros.cli.float_text`: 17 significant digits, reads back to
-  the same floats) in chunks of :data:`CSV_CHUNK_CELLS` cells.
+  the same floats) in chunks of :data:`CSV_CHUNK_CELLS` cells, laid out by
+  :data:`CSV_THREADS` worker threads while the calling thread writes them in
+  order (same bytes for any number of threads) and starts their write-back.
 
 A grid that needs more than :data:`SWEEP_MEMORY_CAP` bytes of maps
 (:data:`SWEEP_BYTES_PER_CELL` per cell) is refused with exit status 2.
