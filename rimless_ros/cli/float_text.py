@@ -132,17 +132,21 @@ _SPECIAL_WORDS = _special_words()
 
 def format_words(x: np.ndarray, out: Optional[np.ndarray] = None, end: bytes = b'') -> np.ndarray:
     """
-    Return the text of every value of 1-D ``x`` as an (n, 4) uint64 matrix.
+    Return the text of every value of ``x`` as an (x.size, 4) uint64 matrix.
 
     Its bytes (row after row) are those of :func:`format_floats` with
     :data:`SKIP` NULs before and 3 after each text, the first of which is
-    ``end`` (one byte, e.g. a separator) if given.  ``out``, if given, is an
-    (n, 4) uint64 array (e.g. a strided view into a wider NUL-padded row
-    layout, see :mod:`rimless_ros.cli.sweep`) that receives the words.
+    ``end`` (one byte, e.g. a separator) if given.  ``out``, if given, is a
+    uint64 array of shape (..., 4) with x.size rows (e.g. a strided view into
+    a wider NUL-padded row layout, see :mod:`rimless_ros.cli.sweep`) that
+    receives the words, row k for value k of ``x`` in C order.
     """
-    x = np.asarray(x, dtype=float).ravel()
+    x = np.asarray(x, dtype=float)
     if out is None:
+        x = x.ravel()
         out = np.empty((x.size, 4), dtype=np.uint64)
+    else:
+        x = x.reshape(out.shape[:-1])
     end_word = np.uint64(int.from_bytes(end, 'little') << (8 * (SKIP + WIDTH - 24)))
     ax = np.abs(x)
     if not x.size:
@@ -150,12 +154,12 @@ def format_words(x: np.ndarray, out: Optional[np.ndarray] = None, end: bytes = b
     if ax.min() >= 1e-280 and ax.max() <= 1e280:  # False with a nan
         _format_regular(x, ax, out, end_word)
         return out
-    idx = np.flatnonzero(~((ax >= 1e-280) & (ax <= 1e280)))  # nan, inf, 0 and the rare
+    idx = np.nonzero(~((ax >= 1e-280) & (ax <= 1e280)))  # nan, inf, 0 and the rare
     special = x[idx]
     x = x.copy()
     x[idx] = 1.0
     _format_regular(x, np.abs(x), out, end_word)
-    code = np.full(idx.size, len(_SPECIAL), dtype=np.intp)  # repr (subnormal, huge)
+    code = np.full(special.size, len(_SPECIAL), dtype=np.intp)  # repr (subnormal, huge)
     for k, mask in enumerate((np.isnan(special), special == np.inf, special == -np.inf,
                               (special == 0.0) & ~np.signbit(special),
                               (special == 0.0) & np.signbit(special))):
@@ -166,9 +170,9 @@ def format_words(x: np.ndarray, out: Optional[np.ndarray] = None, end: bytes = b
     # Finite magnitudes outside [1e-280, 1e280] (subnormals, near overflow): rare.
     text = out.view(np.uint8)
     rare = code == len(_SPECIAL)
-    for k, value in zip(idx[rare].tolist(), special[rare].tolist()):
+    for at, value in zip(zip(*(i[rare].tolist() for i in idx)), special[rare].tolist()):
         raw = np.frombuffer(repr(value).encode(), dtype=np.uint8)
-        text[k, SKIP:SKIP + raw.size] = raw
+        text[at + (slice(SKIP, SKIP + raw.size),)] = raw
     return out
 
 
@@ -181,7 +185,7 @@ def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
     # and a product may round up to 10^17 (that is 1.0000000000000000 x
     # 10^(e+1), exactly): fix those few values.
     if n.min() <= 10 ** 16 or n.max() >= 10 ** 17:
-        bad = np.flatnonzero((n <= 10 ** 16) | (n >= 10 ** 17))
+        bad = np.nonzero((n <= 10 ** 16) | (n >= 10 ** 17))
         n_bad, e_bad = _fix_exponent(ax[bad], e[bad], n[bad], rest[bad])
         n[bad] = n_bad
         e[bad] = e_bad
@@ -204,11 +208,11 @@ def _format_regular(x: np.ndarray, ax: np.ndarray, out: np.ndarray,
     q2 += tail_zero
     if x.min() < 0.0:
         d0 += 10 * (x < 0.0)
-    out[:, 0] = _LEAD.take(d0) | ((m1 | m2) != 0) * _POINT
-    np.bitwise_or(_QUADS.take(q1), _QUADS_HIGH.take(q2), out=out[:, 1])
-    np.bitwise_or(_QUADS.take(q3), _QUADS_HIGH.take(q4), out=out[:, 2])
+    out[..., 0] = _LEAD.take(d0) | ((m1 | m2) != 0) * _POINT
+    np.bitwise_or(_QUADS.take(q1), _QUADS_HIGH.take(q2), out=out[..., 1])
+    np.bitwise_or(_QUADS.take(q3), _QUADS_HIGH.take(q4), out=out[..., 2])
     e -= _K_MIN
-    out[:, 3] = (_EXPONENT | end_word).take(e) if end_word else _EXPONENT.take(e)
+    out[..., 3] = (_EXPONENT | end_word).take(e) if end_word else _EXPONENT.take(e)
 
 
 def _fix_exponent(ax: np.ndarray, e: np.ndarray, n: np.ndarray,

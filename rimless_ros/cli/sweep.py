@@ -208,10 +208,13 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
         block[...] = layout.template[j0:j1]
         block[:, :, layout.alpha] = layout.alpha_text[i0:i1, None, :]
         block[:, :, layout.lines] = layout.lines_text[i0:i1, None, :]
-        words = block.reshape(-1, layout.width).view(np.uint64)
-        for key, at in zip(('F', 't_star', 't_nonlinear'), layout.float_words):
-            float_text.format_words(maps[key][i0:i1, j0:j1], out=words[:, at:at + 4],
-                                    end=b',')
+        # F, t_star, t_nonlinear in one call (fewer, longer numpy passes):
+        # words (3, cells, 4), straight into the rows.
+        at = layout.float_words
+        words = block.reshape(-1, layout.width).view(np.uint64)[:, at:at + 12]
+        values = np.stack([maps[key][i0:i1, j0:j1] for key in ('F', 't_star', 't_nonlinear')])
+        float_text.format_words(values, out=words.reshape(-1, 3, 4).transpose(1, 0, 2),
+                                end=b',')
         for key, at in zip(('walks_linear', 'walks_nonlinear'), layout.walks):
             block[:, :, at] = maps[key][i0:i1, j0:j1]
             block[:, :, at] += ord('0')
@@ -296,7 +299,8 @@ class _CsvLayout:
 
     Bytes: the texts of alpha, phi and the 1-D maps (each packed to its
     longest text) with their commas, NULs up to a multiple of 8 bytes, then
-    F, t_star, t_nonlinear as 4 uint64 words each (written in place by
+    F, t_star, t_nonlinear as 4 uint64 words each from word ``float_words`` on
+    (written in place by
     :func:`float_text.format_words`, each with its comma), then one word
     ``w,w`` and the newline.  The ``template`` holds the commas, the newline
     and phi_j.
@@ -316,7 +320,7 @@ class _CsvLayout:
         phi_slot = slice(wa + 1, wa + 1 + wp)
         self.lines = slice(phi_slot.stop + 1, phi_slot.stop + 1 + wl)
         head = 8 * -(-(self.lines.stop + 1) // 8)
-        self.float_words = [head // 8 + 4 * k for k in range(3)]
+        self.float_words = head // 8
         tail = head + 3 * 32
         self.walks = [tail, tail + 2]
         self.width = tail + 8
