@@ -24,6 +24,7 @@ import math
 import os
 import stat
 import sys
+import threading
 from typing import Any, BinaryIO, Deque, Dict, List, Optional
 
 import numpy as np
@@ -203,9 +204,17 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
     rows = max(1, CSV_CHUNK_CELLS // nph)  # whole grid lines per block ...
     cols = min(nph, CSV_CHUNK_CELLS)        # ... or part of one, for very long lines
 
+    local = threading.local()  # each thread's block, reused while its span shape holds
+
     def chunk(i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
-        block = np.empty((i1 - i0, j1 - j0, layout.width), dtype=np.uint8)
-        block[...] = layout.template[j0:j1]
+        # The template bytes (phi, separators, padding) are never written
+        # below: a block of the same shape and columns needs no new copy.
+        key = (i1 - i0, j0, j1)
+        if getattr(local, 'key', None) != key:
+            local.block = np.empty((i1 - i0, j1 - j0, layout.width), dtype=np.uint8)
+            local.block[...] = layout.template[j0:j1]
+            local.key = key
+        block = local.block
         block[:, :, layout.alpha] = layout.alpha_text[i0:i1, None, :]
         block[:, :, layout.lines] = layout.lines_text[i0:i1, None, :]
         # F, t_star, t_nonlinear in one call (fewer, longer numpy passes):
