@@ -420,9 +420,11 @@ def test_sweep_csv_text_does_not_depend_on_chunks_or_threads(tmp_path, monkeypat
                 + [str(int(maps[k][i, j])) for k in ('walks_linear', 'walks_nonlinear')]))
     expected = ('\n'.join(lines) + '\n').encode()
     # Whole grid lines per chunk, several lines, parts of lines (7 < 11 cells).
-    for cells, threads in ((sweep.CSV_CHUNK_CELLS, 1), (sweep.CSV_CHUNK_CELLS, 2),
-                           (7, 1), (7, 3), (40, 2), (1, 2)):
+    # Tasks of 1 and 3 chunks for the worker threads.
+    for cells, threads, tasks in ((sweep.CSV_CHUNK_CELLS, 0, 8), (sweep.CSV_CHUNK_CELLS, 2, 8),
+                                  (7, 0, 8), (7, 1, 3), (7, 3, 1), (40, 2, 3), (1, 2, 8)):
         monkeypatch.setattr(sweep, 'CSV_CHUNK_CELLS', cells)
+        monkeypatch.setattr(sweep, 'CSV_TASK_CHUNKS', tasks)
         memory = io.BytesIO()
         sweep.write_csv(memory, alpha, phi, maps, threads=threads)
         assert memory.getvalue() == expected, (cells, threads)

@@ -51,8 +51,11 @@ SWEEP_MAX_CELLS = SWEEP_MEMORY_CAP // SWEEP_BYTES_PER_CELL
 COMPUTE_CHUNK_CELLS = 200_000
 """Cells per :func:`theory.sweep` call (bounds its temporaries)."""
 
-CSV_CHUNK_CELLS = 16_384
-"""Cells formatted per CSV chunk (about 3 MB of text buffer, cache-friendly)."""
+CSV_CHUNK_CELLS = 8192
+"""Cells formatted per CSV chunk (about 1.8 MB of row buffer, cache-friendly)."""
+
+CSV_TASK_CHUNKS = 8
+"""Chunks per task handed to a CSV worker thread (about 11 MB of text)."""
 
 CSV_THREADS = 2
 """Threads that lay out CSV chunks while the calling thread writes them."""
@@ -192,10 +195,10 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
     (:func:`float_text.format_words`); the rows of a chunk are laid out as one
     NUL-padded byte matrix (from a template that holds the phi texts and the
     separators) and written without the padding.  ``threads`` workers lay out
-    the chunks while this thread writes them in order (numpy releases the GIL
-    in its loops, the file write in the system call); at most
-    2 x ``threads`` chunks are in flight, and the bytes do not depend on
-    ``threads``.
+    tasks of :data:`CSV_TASK_CHUNKS` chunks while this thread writes them in
+    order (numpy releases the GIL in its loops, the file write in the system
+    call); at most 2 x ``threads`` tasks are in flight, and the bytes do not
+    depend on ``threads`` (0: no worker threads).
     """
     from rimless_ros.cli import float_text
     fh.write((','.join(('alpha', 'phi') + SWEEP_FIELDS) + '\n').encode())
@@ -233,20 +236,28 @@ def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
     spans = [(i0, min(na, i0 + rows), j0, min(nph, j0 + cols))
              for i0 in range(0, na, rows) for j0 in range(0, nph, cols)]
     out = _Writeback(fh)
-    if threads <= 1:
+    if threads <= 0:  # everything in this thread
         for span in spans:
             out.write(chunk(*span))
         return
+
+    def task(batch: List[Any]) -> List[np.ndarray]:
+        return [chunk(*span) for span in batch]
+    # A task of CSV_TASK_CHUNKS chunks per hand-over between threads: on a
+    # busy machine each wake-up of a waiting thread can cost a time slice.
+    batches = [spans[k:k + CSV_TASK_CHUNKS] for k in range(0, len(spans), CSV_TASK_CHUNKS)]
     from collections import deque
     from concurrent.futures import Future, ThreadPoolExecutor
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix='sweep-csv') as pool:
         pending: Deque[Future] = deque()
-        for span in spans:
+        for batch in batches:
             if len(pending) >= 2 * threads:
-                out.write(pending.popleft().result())
-            pending.append(pool.submit(chunk, *span))
+                for text in pending.popleft().result():
+                    out.write(text)
+            pending.append(pool.submit(task, batch))
         while pending:
-            out.write(pending.popleft().result())
+            for text in pending.popleft().result():
+                out.write(text)
 
 
 class _Writeback:
