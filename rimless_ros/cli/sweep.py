@@ -54,8 +54,8 @@ COMPUTE_CHUNK_CELLS = 200_000
 CSV_CHUNK_CELLS = 8192
 """Cells formatted per CSV chunk (about 1.8 MB of row buffer, cache-friendly)."""
 
-CSV_TASK_CHUNKS = 8
-"""Chunks per task handed to a CSV worker thread (about 11 MB of text)."""
+CSV_TASK_CHUNKS = 4
+"""Chunks per task handed to a CSV worker thread (about 5.6 MB of text)."""
 
 CSV_THREADS = 2
 """Threads that lay out CSV chunks while the calling thread writes them."""
