@@ -11,6 +11,11 @@ histories fill first).  The baseline of the slope is the same run's own RSS:
 a flat memory shows as |slope| small next to the RSS (about 0.6 kB per impact
 before the bounds of docs/hardening.md, i.e. ~4 MB/min at full speed).
 
+The same-run baseline of the slope is a plain rclpy subscriber of the same
+``/joint_states`` (``--baseline-sub``: the analyzer receiver's EventsExecutor,
+raw, depth 1000, no analysis), whose RSS is sampled alike: what rclpy and
+Fast DDS themselves show over the run.
+
 At the end the simulator is paused and the analyzer drained: impacts lost =
 the simulator's step count minus the impacts the analyzer analysed (its
 ``~/summary``); must be 0.  Also printed: impacts per second, the analyzer's
@@ -96,6 +101,30 @@ class Client:
         self.rclpy.try_shutdown()
 
 
+def baseline_subscriber():
+    """Count /joint_states with a raw subscription on an EventsExecutor until stopped."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('rimless_soak_baseline')
+    executor = EventsExecutor()
+    qos = topics.JOINT_STATES.qos()
+    qos.depth = 1000  # as the analyzer's receiver
+    count = [0]
+    node.create_subscription(JointState, topics.JOINT_STATES.name,
+                             lambda data: count.__setitem__(0, count[0] + 1), qos, raw=True)
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    print(json.dumps({'received': count[0]}), flush=True)
+    os._exit(0)  # as the analyzer: no interpreter teardown
+
+
 def soak(c, minutes, every, warmup, burst):
     from std_srvs.srv import SetBool, Trigger
     sim = Child('rimless_simulator', node_command('rimless_simulator',
@@ -105,10 +134,12 @@ def soak(c, minutes, every, warmup, burst):
     ana = Child('rimless_analyzer', node_command('rimless_analyzer',
                                                  'rimless_ros.ros.analyzer_node')
                 + ros_param_args({'use_sim_time': True}))
+    base = Child('baseline', [sys.executable, os.path.abspath(__file__), '--baseline-sub'])
     try:
-        procs = {'simulator': psutil.Process(sim.pid), 'analyzer': psutil.Process(ana.pid)}
+        procs = {'simulator': psutil.Process(sim.pid), 'analyzer': psutil.Process(ana.pid),
+                 'baseline': psutil.Process(base.pid)}
         c.spin_until(lambda: c.counters and c.status is not None
-                     and c.node.count_subscribers(topics.JOINT_STATES.name) >= 1,
+                     and c.node.count_subscribers(topics.JOINT_STATES.name) >= 2,
                      TIMEOUT, 'both nodes')
         pause = c.node.create_client(SetBool, '/simulator/pause')
         summary = c.node.create_client(Trigger, '/analyzer/summary')
@@ -120,7 +151,7 @@ def soak(c, minutes, every, warmup, burst):
             t = time.monotonic() - t0
             for k, p in procs.items():
                 rss[k].append((t, p.memory_info().rss))
-            for child in (sim, ana):
+            for child in (sim, ana, base):
                 if child.poll() is not None:
                     raise RuntimeError(f'{child.name} exited ({child.poll()}) after {t:.0f} s: '
                                        f'{child.stderr_tail(30)}')
@@ -147,7 +178,7 @@ def soak(c, minutes, every, warmup, burst):
                 if a.get(k) != b.get(k))) from None
         return rss, steps, analysed, wall, c.counters[-1]
     finally:
-        stop_all([sim, ana])
+        stop_all([sim, ana, base])
 
 
 def main():
@@ -157,7 +188,10 @@ def main():
     parser.add_argument('--warmup', type=float, default=60.0,
                         help='seconds left out of the slope')
     parser.add_argument('--burst', type=int, default=10, help='simulator burst_limit')
+    parser.add_argument('--baseline-sub', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.baseline_sub:
+        return baseline_subscriber()
     if not (args.minutes > 0 and args.every > 0 and 0 <= args.warmup < args.minutes * 60):
         print('bench_soak: need --minutes > 0, --every > 0, 0 <= --warmup < the run',
               file=sys.stderr)
