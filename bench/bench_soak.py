@@ -226,7 +226,8 @@ def main():
 
 
 def print_minutes(rss, warmup):
-    """Print each node's RSS at every whole minute and the slopes of both window halves.
+    """
+    Print each node's RSS at every whole minute and the slopes of both window halves.
 
     A bounded history that is still filling shows as a first-half slope that the
     second half does not repeat; a leak has the same slope in both halves.

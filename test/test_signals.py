@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import time
 
 import pytest
@@ -170,6 +171,31 @@ def test_interrupt_inside_cleanup_before_the_guard(saved_handlers):
     status = shutdown.run_node(lambda: 2, cleanup, lambda: calls.append('shutdown'))
     assert status == 0
     assert calls[0] == 'cleanup' and 'shutdown' in calls
+
+
+def test_interrupt_inside_a_finalizer_is_not_printed(saved_handlers, capfd):
+    """A KeyboardInterrupt raised in a __del__ (the 0 ms double Ctrl-C): no 'Exception ignored'."""
+    saved_hook = sys.unraisablehook
+
+    class Finalized:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    class Broken:
+        def __del__(self):
+            raise ValueError('a real error in a finalizer')
+
+    def body():
+        Finalized()  # collected at once: its __del__ raises where Python cannot propagate
+        return 0
+
+    try:
+        assert shutdown.run_node(body, lambda: None, lambda: None) == 0
+        assert 'KeyboardInterrupt' not in capfd.readouterr().err
+        Broken()  # any other unraisable exception is still reported
+        assert 'a real error in a finalizer' in capfd.readouterr().err
+    finally:
+        sys.unraisablehook = saved_hook
 
 
 def test_errors_and_status_pass_through(saved_handlers):
