@@ -9,10 +9,15 @@ commit (``+dirty`` when ``rimless_ros/`` or ``bench/`` has uncommitted edits)
 and the 1/5/15-minute load average before and after the script.  The README's
 benchmark table and docs/benchmarks.md quote these files.
 
-Usage: ``.venv/bin/python bench/run.py [--only NAME ...] [--out DIR]``
-(NAME: a script name without ``bench_`` and ``.py``, e.g. ``core``).  The ROS
-scripts need ``ROS_DOMAIN_ID`` (``make bench`` picks one) and
-``AMENT_PREFIX_PATH``; the soak runs 10 minutes.  Exit status: 0, or 1 if a
+After the run it copies each result file into the blocks of docs/*.md
+marked ``<!-- bench-results:NAME -->`` ... ``<!-- end bench-results:NAME -->``
+(a fenced block, replaced whole), so the documents show the outputs verbatim.
+
+Usage: ``.venv/bin/python bench/run.py [--only NAME ...] [--out DIR] [--no-docs]``
+(``--no-docs``: leave the documents alone; ``--docs-only``: update them from the
+existing result files without running anything; NAME: a script name without
+``bench_`` and ``.py``, e.g. ``core``).  The ROS scripts need ``ROS_DOMAIN_ID``
+(``make bench`` picks one) and ``AMENT_PREFIX_PATH``; the soak runs 10 minutes.  Exit status: 0, or 1 if a
 script failed (its output is kept with the exit status in the header).
 """
 
@@ -21,6 +26,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
+import re
 import subprocess
 import sys
 import time
@@ -61,6 +67,35 @@ def load() -> str:
     return ' '.join(f'{x:.2f}' for x in os.getloadavg())
 
 
+MARK = re.compile(r'(<!-- bench-results:(\w+) -->\n)(.*?)(<!-- end bench-results:\2 -->)',
+                  re.S)
+
+
+def update_docs(results: str, docs: str) -> List[str]:
+    """Replace every marked block of ``docs``/*.md with its result file; return what changed."""
+    changed = []
+    for name in sorted(os.listdir(docs)):
+        if not name.endswith('.md'):
+            continue
+        path = os.path.join(docs, name)
+        with open(path, encoding='utf-8') as fh:
+            text = fh.read()
+
+        def block(match: 're.Match[str]') -> str:
+            result = os.path.join(results, f'bench_{match.group(2)}.txt')
+            if not os.path.exists(result):
+                return match.group(0)  # not run yet: the block stays as it is
+            with open(result, encoding='utf-8') as fh:
+                body = fh.read().rstrip('\n')
+            return f'{match.group(1)}```\n{body}\n```\n{match.group(4)}'
+        new = MARK.sub(block, text)
+        if new != text:
+            with open(path, 'w', encoding='utf-8') as fh:
+                fh.write(new)
+            changed.append(os.path.relpath(path, ROOT))
+    return changed
+
+
 def main() -> int:
     """Run the scripts; return 0, or 1 if one failed."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -68,7 +103,15 @@ def main() -> int:
                         help=f'run only these ({", ".join(SCRIPTS)})')
     parser.add_argument('--out', default=os.path.join(ROOT, 'docs', 'bench-results'),
                         help='directory of the result files (docs/bench-results)')
+    parser.add_argument('--no-docs', action='store_true',
+                        help='do not copy the results into the marked blocks of docs/*.md')
+    parser.add_argument('--docs-only', action='store_true',
+                        help='only --update-docs from the existing result files')
     args = parser.parse_args()
+    if args.docs_only:
+        changed = update_docs(args.out, os.path.join(ROOT, 'docs'))
+        print('updated: ' + (', '.join(changed) or 'nothing'))
+        return 0
     names = args.only or list(SCRIPTS)
     os.makedirs(args.out, exist_ok=True)
     failed = []
@@ -92,6 +135,9 @@ def main() -> int:
               f'{os.path.relpath(path, ROOT)}', flush=True)
         if proc.returncode != 0:
             failed.append(name)
+    if not args.no_docs:
+        changed = update_docs(args.out, os.path.join(ROOT, 'docs'))
+        print('updated: ' + (', '.join(changed) or 'nothing'))
     if failed:
         print(f'failed: {", ".join(failed)} (see their result files)', file=sys.stderr)
         return 1
