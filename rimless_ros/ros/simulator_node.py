@@ -46,6 +46,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -94,6 +95,11 @@ def as_declared_type(parameters: List[Parameter]) -> List[Parameter]:
         out.append(p if value is p.value else Parameter(p.name, Parameter.Type.DOUBLE, value))
     return out
 
+
+NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+"""Event callbacks of the simulator's publishers: none.  rclpy's defaults (a warning on an
+incompatible QoS or type) add two waitables per publisher to the executor's wait set, rebuilt
+at every wake-up (twice per tick); the subscribing node logs the same incompatibility."""
 
 SCALAR_STAMPS = 4
 """Up to this many samples per tick the stamps are converted one by one (cheaper)."""
@@ -145,15 +151,16 @@ class SimulatorNode(Node):
         self._js_msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
         self._clock_msg = ClockMsg()
         self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
-                                             topics.JOINT_STATES.qos())
-        self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos())
+                                             topics.JOINT_STATES.qos(), event_callbacks=NO_EVENTS)
+        self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos(),
+                                                event_callbacks=NO_EVENTS)
         self._pub_impact = self.create_publisher(JointState, topics.IMPACT.name,
-                                                 topics.IMPACT.qos())
+                                                 topics.IMPACT.qos(), event_callbacks=NO_EVENTS)
         self._pub_history: Any = None  # a new one per run (_start_run)
         self._pub_status = self.create_publisher(DiagnosticStatus, topics.STATUS.name,
-                                                 topics.STATUS.qos())
+                                                 topics.STATUS.qos(), event_callbacks=NO_EVENTS)
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                               topics.DIAGNOSTICS.qos())
+                                               topics.DIAGNOSTICS.qos(), event_callbacks=NO_EVENTS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
         self._paused = bool(self._values['start_paused'])
@@ -222,8 +229,9 @@ class SimulatorNode(Node):
         # run's impacts only (transient_local delivers the publisher's own history).
         if self._pub_history is not None:
             self.destroy_publisher(self._pub_history)
-        self._pub_history = self.create_publisher(JointState, topics.IMPACT_HISTORY.name,
-                                                  topics.IMPACT_HISTORY.qos())
+        self._pub_history = self.create_publisher(
+            JointState, topics.IMPACT_HISTORY.name, topics.IMPACT_HISTORY.qos(),
+            event_callbacks=NO_EVENTS)
         self._run_theta_dot0 = self._sim.stance.theta_dot0
         self._sim_time = 0.0
         self._schedule.restart()
