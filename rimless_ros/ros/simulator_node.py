@@ -36,10 +36,11 @@ clock source: its timers use the steady clock whatever ``use_sim_time`` says.
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -100,6 +101,26 @@ NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 """Event callbacks of the simulator's publishers: none.  rclpy's defaults (a warning on an
 incompatible QoS or type) add two waitables per publisher to the executor's wait set, rebuilt
 at every wake-up (twice per tick); the subscribing node logs the same incompatibility."""
+
+DIAGNOSTICS_PERIOD = 1.0
+"""Period [s wall] of /diagnostics (published from the tick timer: one timer less to wait on)."""
+
+
+def plain_callback(callback: Callable[[], None]) -> Callable[[], None]:
+    """
+    Return ``callback`` wrapped in a function with a precomputed, empty signature.
+
+    rclpy's executor calls ``inspect.signature`` on a timer's callback at every
+    call (it passes a TimerInfo to a callback that asks for one): about 15 us
+    for a bound method, a sizeable share of a 200 Hz tick.  A ``__signature__``
+    attribute answers that at once (inspect's documented protocol); the empty
+    signature says "no TimerInfo", as the bound method's would.
+    """
+    def call() -> None:
+        callback()
+    call.__signature__ = inspect.Signature()  # type: ignore[attr-defined]
+    return call
+
 
 SCALAR_STAMPS = 4
 """Up to this many samples per tick the stamps are converted one by one (cheaper)."""
@@ -171,10 +192,10 @@ class SimulatorNode(Node):
         self._start_run()
         self.add_pre_set_parameters_callback(as_declared_type)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._timer = self.create_timer(self._schedule.tick_period(), self._tick,
+        self._tick_callback = plain_callback(self._tick)
+        self._timer = self.create_timer(self._schedule.tick_period(), self._tick_callback,
                                         clock=self._steady)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
-                                             clock=self._steady)
+        self._next_diagnostics = time.monotonic() + DIAGNOSTICS_PERIOD
         self.get_logger().info(
             f'simulating alpha={self._values["alpha"]:g} rad phi={self._values["phi"]:g} '
             f'rad model={self._values["model"]} run_id={self._run_id}'
@@ -246,7 +267,7 @@ class SimulatorNode(Node):
     def _arm_timer(self) -> None:
         """Recreate the tick timer for the current rate and real-time factor (unanchors)."""
         self.destroy_timer(self._timer)
-        self._timer = self.create_timer(self._schedule.tick_period(), self._tick,
+        self._timer = self.create_timer(self._schedule.tick_period(), self._tick_callback,
                                         clock=self._steady)
         self._schedule.unanchor()
 
@@ -259,7 +280,12 @@ class SimulatorNode(Node):
                     or self._sim_time >= self._sim.halt_time)
 
     def _tick(self) -> None:
-        """Publish the samples and impacts due now (see the module docstring)."""
+        """Publish the samples and impacts due now, /diagnostics once a second."""
+        now = time.monotonic()
+        if now >= self._next_diagnostics:
+            # The tick period is at most MAX_TICK_PERIOD: 1 Hz within 0.1 s.
+            self._next_diagnostics = max(self._next_diagnostics + DIAGNOSTICS_PERIOD, now)
+            self._publish_diagnostics()
         if not self._advancing():
             return
         due = self._schedule.target(time.monotonic(), self._sim_time, self._until_next_tick)
@@ -309,7 +335,7 @@ class SimulatorNode(Node):
                     pub.publish(msg)
                 except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
                     self._publish_failed(spec.name, exc)
-            self._log_taking_effect(msg)
+            self._log_taking_effect(record, msg)
             self._status_dirty = True
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
@@ -421,8 +447,13 @@ class SimulatorNode(Node):
         else:
             self.get_logger().info(text)
 
-    def _log_taking_effect(self, msg: Any) -> None:
+    def _log_taking_effect(self, record: wire.ImpactRecord, msg: Any) -> None:
         """Log the parameters an impact switches to (requested earlier), if any."""
+        i = record.impact
+        if ((i.alpha_next, i.phi_next, record.mass_next, record.leg_length_next,
+             record.gravity_next) == (i.alpha, i.phi, record.mass, record.leg_length,
+                                      record.gravity)):
+            return  # nothing changes (most impacts): no need to read the message back
         text = events.taking_effect_text(wire.values_of(msg))
         if text is not None:
             self.get_logger().info(text)
