@@ -194,13 +194,22 @@ class SampleSchedule:
         instant belongs to the stance that ends), so the samples after
         ``t_end`` [s] are left for the next stance.
         """
+        k0, n = self.take_range(target_k, t_end)
+        return np.arange(k0, k0 + n) / self.rate
+
+    def take_range(self, target_k: int, t_end: float = math.inf) -> Tuple[int, int]:
+        """
+        Like :meth:`take`, as (first grid index, number of samples): no array built.
+
+        The stamps are k / rate for k in range(first, first + number).
+        """
+        k0 = self.next_k
         last_k = target_k if not math.isfinite(t_end) else min(
             target_k, math.floor(t_end * self.rate))
-        if last_k < self.next_k:
-            return np.empty(0)
-        ks = np.arange(self.next_k, last_k + 1)
+        if last_k < k0:
+            return k0, 0
         self.next_k = last_k + 1
-        return ks / self.rate
+        return k0, last_k + 1 - k0
 
     def change_rate(self, new_rate: float, sim_time: float, oldest_t0: float) -> None:
         """

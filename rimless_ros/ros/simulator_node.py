@@ -173,9 +173,8 @@ class SimulatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Reused by every publish (filled in place; see _publish_samples).
         self._js_msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
-        # (stance, rate, first grid index, theta, wheel, theta_dot): _stance_samples.
-        self._sample_cache: Optional[Tuple[Any, float, int, List[float], List[float],
-                                           List[float]]] = None
+        # (stance, rate, first grid index, sec, nanosec, theta, wheel, theta_dot).
+        self._sample_cache: Optional[Tuple[Any, ...]] = None
         self._clock_msg = ClockMsg()
         self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
                                              topics.JOINT_STATES.qos(), event_callbacks=NO_EVENTS)
@@ -362,20 +361,20 @@ class SimulatorNode(Node):
 
     def _publish_stance(self, stance: Any, target_k: int) -> None:
         """Publish the due grid samples (index <= target_k) that lie in ``stance``."""
-        k0 = self._schedule.next_k
-        times = self._schedule.take(target_k, stance.t_end)
-        if times.size:
-            self._publish_samples(stance, times, k0)
+        k0, n = self._schedule.take_range(target_k, stance.t_end)
+        if n:
+            self._publish_samples(stance, k0, n)
 
-    def _stance_samples(self, stance: Any, k0: int, n: int) -> Tuple[List[float], ...]:
+    def _stance_samples(self, stance: Any, k0: int, n: int) -> Tuple[List[Any], ...]:
         """
-        Return (theta, wheel, theta_dot) of ``stance`` at grid samples k0..k0+n-1.
+        Return (sec, nanosec, theta, wheel, theta_dot) of ``stance`` at grid samples k0..k0+n-1.
 
         Sampled ahead, :data:`SAMPLE_LOOKAHEAD` grid instants at a time up to the
         end of the stance, and kept until the stance or the rate changes (a
         Stance is immutable; a reset or impact makes a new one): one vectorised
-        sampler call serves many ticks (its cost is mostly per call).  The
-        instants are the ones :meth:`SampleSchedule.take` hands out, k / rate.
+        sampler call and stamp conversion serve many ticks (their cost is
+        mostly per call).  The instants are the ones :meth:`SampleSchedule.take`
+        hands out, k / rate.
         """
         rate = self._schedule.rate
         c = self._sample_cache
@@ -384,29 +383,30 @@ class SimulatorNode(Node):
             last = k0 + max(n, SAMPLE_LOOKAHEAD) - 1
             if math.isfinite(stance.t_end):
                 last = max(k0 + n - 1, min(last, math.floor(stance.t_end * rate)))
-            theta, wheel, theta_dot = (np.atleast_1d(x).tolist() for x in stance.sample_joint(
-                np.arange(k0, last + 1) / rate))
-            c = self._sample_cache = (stance, rate, k0, theta, wheel, theta_dot)
-        i = k0 - c[2]
-        return c[3][i:i + n], c[4][i:i + n], c[5][i:i + n]
+            times = np.arange(k0, last + 1) / rate
+            sec, nanosec = stamp_fields(times)
+            theta, wheel, theta_dot = (np.atleast_1d(x).tolist()
+                                       for x in stance.sample_joint(times))
+            c = self._sample_cache = (stance, rate, k0, sec, nanosec, theta, wheel, theta_dot)
+        i, j = k0 - c[2], k0 - c[2] + n
+        return c[3][i:j], c[4][i:j], c[5][i:j], c[6][i:j], c[7][i:j]
 
-    def _publish_samples(self, stance: Any, times: np.ndarray, k0: int) -> None:
+    def _publish_samples(self, stance: Any, k0: int, n: int) -> None:
         """
-        Publish /joint_states at sim ``times`` [s] (grid k0...) of ``stance`` (one message).
+        Publish /joint_states at the grid samples k0..k0+n-1 of ``stance`` (one message).
 
         The hot path at real_time_factor 0: publish() serialises synchronously,
         so one message object is refilled per sample, in place (its position
         and velocity arrays item by item: no list conversion, no setter
-        validation), with the stamps computed for the whole batch at once and
-        the values sampled ahead (:meth:`_stance_samples`).
+        validation), the stamps and values computed ahead in batches
+        (:meth:`_stance_samples`).
         """
-        theta, wheel, theta_dot = self._stance_samples(stance, k0, times.size)
+        sec, nanosec, theta, wheel, theta_dot = self._stance_samples(stance, k0, n)
         msg = self._js_msg
         msg.header.frame_id = self._values['frame_id']
         stamp = msg.header.stamp
         pos, vel = msg.position, msg.velocity
         publish = self._pub_js.publish
-        sec, nanosec = stamp_fields(times)
         for s, ns, th, w, v in zip(sec, nanosec, theta, wheel, theta_dot):
             stamp.sec = s
             stamp.nanosec = ns
