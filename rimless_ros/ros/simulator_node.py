@@ -36,16 +36,18 @@ clock source: its timers use the steady clock whatever ``use_sim_time`` says.
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -95,6 +97,34 @@ def as_declared_type(parameters: List[Parameter]) -> List[Parameter]:
     return out
 
 
+NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+"""Event callbacks of the simulator's publishers: none.  rclpy's defaults (a warning on an
+incompatible QoS or type) add two waitables per publisher to the executor's wait set, rebuilt
+at every wake-up (twice per tick); the subscribing node logs the same incompatibility."""
+
+DIAGNOSTICS_PERIOD = 1.0
+"""Period [s wall] of /diagnostics (published from the tick timer: one timer less to wait on)."""
+
+
+def plain_callback(callback: Callable[[], None]) -> Callable[[], None]:
+    """
+    Return ``callback`` wrapped in a function with a precomputed, empty signature.
+
+    rclpy's executor calls ``inspect.signature`` on a timer's callback at every
+    call (it passes a TimerInfo to a callback that asks for one): about 15 us
+    for a bound method, a sizeable share of a 200 Hz tick.  A ``__signature__``
+    attribute answers that at once (inspect's documented protocol); the empty
+    signature says "no TimerInfo", as the bound method's would.
+    """
+    def call() -> None:
+        callback()
+    call.__signature__ = inspect.Signature()  # type: ignore[attr-defined]
+    return call
+
+
+SAMPLE_LOOKAHEAD = 64
+"""Grid instants of the current stance sampled per call (SimulatorNode._stance_samples)."""
+
 SCALAR_STAMPS = 4
 """Up to this many samples per tick the stamps are converted one by one (cheaper)."""
 
@@ -143,17 +173,20 @@ class SimulatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Reused by every publish (filled in place; see _publish_samples).
         self._js_msg = wire.build_joint_state(0.0, 0.0, 0.0, 0.0)
+        # (stance, rate, first grid index, sec, nanosec, theta, wheel, theta_dot).
+        self._sample_cache: Optional[Tuple[Any, ...]] = None
         self._clock_msg = ClockMsg()
         self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.name,
-                                             topics.JOINT_STATES.qos())
-        self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos())
+                                             topics.JOINT_STATES.qos(), event_callbacks=NO_EVENTS)
+        self._pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos(),
+                                                event_callbacks=NO_EVENTS)
         self._pub_impact = self.create_publisher(JointState, topics.IMPACT.name,
-                                                 topics.IMPACT.qos())
+                                                 topics.IMPACT.qos(), event_callbacks=NO_EVENTS)
         self._pub_history: Any = None  # a new one per run (_start_run)
         self._pub_status = self.create_publisher(DiagnosticStatus, topics.STATUS.name,
-                                                 topics.STATUS.qos())
+                                                 topics.STATUS.qos(), event_callbacks=NO_EVENTS)
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                               topics.DIAGNOSTICS.qos())
+                                               topics.DIAGNOSTICS.qos(), event_callbacks=NO_EVENTS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
         self._paused = bool(self._values['start_paused'])
@@ -164,10 +197,10 @@ class SimulatorNode(Node):
         self._start_run()
         self.add_pre_set_parameters_callback(as_declared_type)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._timer = self.create_timer(self._schedule.tick_period(), self._tick,
+        self._tick_callback = plain_callback(self._tick)
+        self._timer = self.create_timer(self._schedule.tick_period(), self._tick_callback,
                                         clock=self._steady)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
-                                             clock=self._steady)
+        self._next_diagnostics = time.monotonic() + DIAGNOSTICS_PERIOD
         self.get_logger().info(
             f'simulating alpha={self._values["alpha"]:g} rad phi={self._values["phi"]:g} '
             f'rad model={self._values["model"]} run_id={self._run_id}'
@@ -222,8 +255,9 @@ class SimulatorNode(Node):
         # run's impacts only (transient_local delivers the publisher's own history).
         if self._pub_history is not None:
             self.destroy_publisher(self._pub_history)
-        self._pub_history = self.create_publisher(JointState, topics.IMPACT_HISTORY.name,
-                                                  topics.IMPACT_HISTORY.qos())
+        self._pub_history = self.create_publisher(
+            JointState, topics.IMPACT_HISTORY.name, topics.IMPACT_HISTORY.qos(),
+            event_callbacks=NO_EVENTS)
         self._run_theta_dot0 = self._sim.stance.theta_dot0
         self._sim_time = 0.0
         self._schedule.restart()
@@ -238,7 +272,7 @@ class SimulatorNode(Node):
     def _arm_timer(self) -> None:
         """Recreate the tick timer for the current rate and real-time factor (unanchors)."""
         self.destroy_timer(self._timer)
-        self._timer = self.create_timer(self._schedule.tick_period(), self._tick,
+        self._timer = self.create_timer(self._schedule.tick_period(), self._tick_callback,
                                         clock=self._steady)
         self._schedule.unanchor()
 
@@ -251,7 +285,12 @@ class SimulatorNode(Node):
                     or self._sim_time >= self._sim.halt_time)
 
     def _tick(self) -> None:
-        """Publish the samples and impacts due now (see the module docstring)."""
+        """Publish the samples and impacts due now, /diagnostics once a second."""
+        now = time.monotonic()
+        if now >= self._next_diagnostics:
+            # The tick period is at most MAX_TICK_PERIOD: 1 Hz within 0.1 s.
+            self._next_diagnostics = max(self._next_diagnostics + DIAGNOSTICS_PERIOD, now)
+            self._publish_diagnostics()
         if not self._advancing():
             return
         due = self._schedule.target(time.monotonic(), self._sim_time, self._until_next_tick)
@@ -301,7 +340,7 @@ class SimulatorNode(Node):
                     pub.publish(msg)
                 except Exception as exc:  # noqa: B902 (rclpy's RCLError has no public name)
                     self._publish_failed(spec.name, exc)
-            self._log_taking_effect(msg)
+            self._log_taking_effect(record, msg)
             self._status_dirty = True
             max_steps = self._values['max_steps']
             if max_steps and self._sim.step_index >= max_steps:
@@ -322,28 +361,53 @@ class SimulatorNode(Node):
 
     def _publish_stance(self, stance: Any, target_k: int) -> None:
         """Publish the due grid samples (index <= target_k) that lie in ``stance``."""
-        times = self._schedule.take(target_k, stance.t_end)
-        if times.size:
-            self._publish_samples(stance, times)
+        k0, n = self._schedule.take_range(target_k, stance.t_end)
+        if n:
+            self._publish_samples(stance, k0, n)
 
-    def _publish_samples(self, stance: Any, times: np.ndarray) -> None:
+    def _stance_samples(self, stance: Any, k0: int, n: int) -> Tuple[List[Any], ...]:
         """
-        Publish /joint_states at sim ``times`` [s] of ``stance`` (one reused message).
+        Return (sec, nanosec, theta, wheel, theta_dot) of ``stance`` at grid samples k0..k0+n-1.
+
+        Sampled ahead, :data:`SAMPLE_LOOKAHEAD` grid instants at a time up to the
+        end of the stance, and kept until the stance or the rate changes (a
+        Stance is immutable; a reset or impact makes a new one): one vectorised
+        sampler call and stamp conversion serve many ticks (their cost is
+        mostly per call).  The instants are the ones :meth:`SampleSchedule.take`
+        hands out, k / rate.
+        """
+        rate = self._schedule.rate
+        c = self._sample_cache
+        if (c is None or c[0] is not stance or c[1] != rate or k0 < c[2]
+                or k0 + n > c[2] + len(c[3])):
+            last = k0 + max(n, SAMPLE_LOOKAHEAD) - 1
+            if math.isfinite(stance.t_end):
+                last = max(k0 + n - 1, min(last, math.floor(stance.t_end * rate)))
+            times = np.arange(k0, last + 1) / rate
+            sec, nanosec = stamp_fields(times)
+            theta, wheel, theta_dot = (np.atleast_1d(x).tolist()
+                                       for x in stance.sample_joint(times))
+            c = self._sample_cache = (stance, rate, k0, sec, nanosec, theta, wheel, theta_dot)
+        i, j = k0 - c[2], k0 - c[2] + n
+        return c[3][i:j], c[4][i:j], c[5][i:j], c[6][i:j], c[7][i:j]
+
+    def _publish_samples(self, stance: Any, k0: int, n: int) -> None:
+        """
+        Publish /joint_states at the grid samples k0..k0+n-1 of ``stance`` (one message).
 
         The hot path at real_time_factor 0: publish() serialises synchronously,
         so one message object is refilled per sample, in place (its position
         and velocity arrays item by item: no list conversion, no setter
-        validation), with the stamps computed for the whole batch at once.
+        validation), the stamps and values computed ahead in batches
+        (:meth:`_stance_samples`).
         """
-        theta, wheel, theta_dot = (np.atleast_1d(x) for x in stance.sample_joint(times))
+        sec, nanosec, theta, wheel, theta_dot = self._stance_samples(stance, k0, n)
         msg = self._js_msg
         msg.header.frame_id = self._values['frame_id']
         stamp = msg.header.stamp
         pos, vel = msg.position, msg.velocity
         publish = self._pub_js.publish
-        sec, nanosec = stamp_fields(times)
-        for s, ns, th, w, v in zip(sec, nanosec, theta.tolist(), wheel.tolist(),
-                                   theta_dot.tolist()):
+        for s, ns, th, w, v in zip(sec, nanosec, theta, wheel, theta_dot):
             stamp.sec = s
             stamp.nanosec = ns
             pos[0] = th
@@ -413,8 +477,13 @@ class SimulatorNode(Node):
         else:
             self.get_logger().info(text)
 
-    def _log_taking_effect(self, msg: Any) -> None:
+    def _log_taking_effect(self, record: wire.ImpactRecord, msg: Any) -> None:
         """Log the parameters an impact switches to (requested earlier), if any."""
+        i = record.impact
+        if ((i.alpha_next, i.phi_next, record.mass_next, record.leg_length_next,
+             record.gravity_next) == (i.alpha, i.phi, record.mass, record.leg_length,
+                                      record.gravity)):
+            return  # nothing changes (most impacts): no need to read the message back
         text = events.taking_effect_text(wire.values_of(msg))
         if text is not None:
             self.get_logger().info(text)
