@@ -36,18 +36,16 @@ clock source: its timers use the steady clock whatever ``use_sim_time`` says.
 
 from __future__ import annotations
 
-import inspect
 import math
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -59,6 +57,7 @@ from rimless_ros.ros import events
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
+from rimless_ros.ros.hot_path import NO_EVENTS, plain_callback, stamp_fields
 from rimless_ros.ros.sample_schedule import SampleSchedule
 from rimless_ros.ros.shutdown import run_node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -97,51 +96,11 @@ def as_declared_type(parameters: List[Parameter]) -> List[Parameter]:
     return out
 
 
-NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
-"""Event callbacks of the simulator's publishers: none.  rclpy's defaults (a warning on an
-incompatible QoS or type) add two waitables per publisher to the executor's wait set, rebuilt
-at every wake-up (twice per tick); the subscribing node logs the same incompatibility."""
-
 DIAGNOSTICS_PERIOD = 1.0
 """Period [s wall] of /diagnostics (published from the tick timer: one timer less to wait on)."""
 
-
-def plain_callback(callback: Callable[[], None]) -> Callable[[], None]:
-    """
-    Return ``callback`` wrapped in a function with a precomputed, empty signature.
-
-    rclpy's executor calls ``inspect.signature`` on a timer's callback at every
-    call (it passes a TimerInfo to a callback that asks for one): about 15 us
-    for a bound method, a sizeable share of a 200 Hz tick.  A ``__signature__``
-    attribute answers that at once (inspect's documented protocol); the empty
-    signature says "no TimerInfo", as the bound method's would.
-    """
-    def call() -> None:
-        callback()
-    call.__signature__ = inspect.Signature()  # type: ignore[attr-defined]
-    return call
-
-
 SAMPLE_LOOKAHEAD = 64
 """Grid instants of the current stance sampled per call (SimulatorNode._stance_samples)."""
-
-SCALAR_STAMPS = 4
-"""Up to this many samples per tick the stamps are converted one by one (cheaper)."""
-
-
-def stamp_fields(times: np.ndarray) -> Tuple[List[int], List[int]]:
-    """
-    Return the (sec, nanosec) lists of the stamps ``times`` [s], all at once.
-
-    Rounds to the nearest nanosecond like :func:`wire.seconds_to_stamp_fields`
-    (the same float product, rounded half to even).
-    """
-    if times.size <= SCALAR_STAMPS:  # numpy's per-call overhead exceeds the loop's
-        fields = [wire.seconds_to_stamp_fields(t) for t in times.tolist()]
-        return [f[0] for f in fields], [f[1] for f in fields]
-    total = np.rint(np.asarray(times, dtype=float) * 1e9).astype(np.int64)
-    sec, nanosec = np.divmod(total, 1_000_000_000)
-    return sec.tolist(), nanosec.tolist()
 
 
 class SimulatorNode(Node):
