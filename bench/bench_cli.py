@@ -8,9 +8,17 @@ closed forms (numpy, scipy.special).  Each command is run ``--runs`` times
 gives min and median wall time and the ratio of the minima to the baseline
 ``python -c "import numpy, scipy.special"`` measured in the same run (issue
 9 asks <= 1.3x).  Usage: ``.venv/bin/python bench/bench_cli.py [--runs N]``.
+
+Byte code: numpy and scipy were compiled to ``.pyc`` when pip installed them,
+and an installed ``rimless_ros`` is too.  The editable install of a checkout
+compiles its modules at the first import, unless ``PYTHONDONTWRITEBYTECODE``
+is set (it is on some CI machines): then every start would compile them
+from source again (~40 ms here).  So the script byte-compiles the package
+first (``compileall``) and says so: both sides start from byte code.
 """
 
 import argparse
+import compileall
 import os
 import statistics
 import subprocess
@@ -38,6 +46,9 @@ def main() -> None:
     parser.add_argument('--runs', type=int, default=5, help='runs per command (5)')
     args = parser.parse_args()
     cmds = commands()
+    package = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           'rimless_ros')
+    compiled = compileall.compile_dir(package, quiet=1)
     times = {label: [] for label in cmds}
     load = os.getloadavg()
     for _ in range(max(3, args.runs)):
@@ -47,7 +58,9 @@ def main() -> None:
             times[label].append(time.perf_counter() - start)
     base = min(times[BASELINE])
     print(f'load average (1, 5, 15 min) at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; '
-          f'{os.cpu_count()} cores; {max(3, args.runs)} runs each\n')
+          f'{os.cpu_count()} cores; {max(3, args.runs)} runs each; rimless_ros byte-compiled '
+          f'first ({"ok" if compiled else "FAILED"}; PYTHONDONTWRITEBYTECODE='
+          f'{os.environ.get("PYTHONDONTWRITEBYTECODE", "")!r})\n')
     print('| command | min [ms] | median [ms] | min / baseline min |')
     print('|---|---:|---:|---:|')
     for label, values in times.items():
