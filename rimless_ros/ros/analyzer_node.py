@@ -529,7 +529,7 @@ class AnalyzerNode(Node):
         loss = self._pipeline.loss
         counters.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('received', self._buffer.received), ('analysed', self._analysed),
-            ('buffered', len(self._buffer)),
+            ('buffered', len(self._buffer)), ('buffer_overflow', self._buffer.overflow),
             ('malformed', sum(refused.values())),
             *refused.items(),
             ('samples_missing', loss.missing), ('sample_gaps', loss.gap_count),

@@ -182,10 +182,19 @@ def _cdr_fixed_bytes(data: bytes, msg: Any) -> Optional[np.ndarray]:
     return np.asarray(fixed, dtype=np.intp)
 
 
+MAX_BUFFERED = 20_000
+"""Most samples held between two batches (~3 MB raw).  The analyzer flushes every
+1000; more pile up only while its analysis falls behind the receiver thread (a fast
+simulator on a loaded machine): the excess is dropped and counted in ``overflow``, and
+the grid loss detector reports those samples as missing like any other loss."""
+
+
 class JointStateBuffer:
     """
     Samples (t, theta, wheel_rotation, theta_dot) received and not yet analysed.
 
+    At most :data:`MAX_BUFFERED` of them: a sample that arrives when the buffer
+    is full is dropped and counted in ``overflow``.
     Counters: ``received`` (well-formed layout, appended) and ``malformed``
     (dropped by :meth:`take` for a non-finite t, theta or theta_dot, or an
     infinite wheel rotation: :func:`rimless_ros.ros.inputs.sample_is_finite`).
@@ -199,6 +208,7 @@ class JointStateBuffer:
         self.received = 0
         self.malformed = 0
         self.layout = 0
+        self.overflow = 0
         self._raw: List[bytes] = []
         self._decoder = RawJointStates()
         self._clear()
@@ -209,6 +219,9 @@ class JointStateBuffer:
 
     def append_raw(self, data: bytes) -> None:
         """Append one serialized JointState; decoded (and counted) by :meth:`take`."""
+        if len(self._t) + len(self._raw) >= MAX_BUFFERED:
+            self.overflow += 1
+            return
         self._raw.append(data)
 
     def _decode_raw(self) -> None:
@@ -229,6 +242,9 @@ class JointStateBuffer:
         (the rule ``rimless replay`` applies too); a refused message is counted
         in ``layout`` and ignored.
         """
+        if len(self) >= MAX_BUFFERED:
+            self.overflow += 1
+            return
         try:
             sample = inputs.joint_state_sample(msg)
         except inputs.InputError:
