@@ -254,8 +254,8 @@ class JointStateReceiver:
             # until the process exits (it is a daemon thread).
             # Only now, from this thread: rclpy's Executor.shutdown() called while
             # another thread was inside its wait destroyed guard conditions that
-            # thread still used (the analyzer's old SIGSEGV in
-            # rcl_guard_condition_get_options, in the receiver thread, at exit).
+            # thread still used (the likely cause of the analyzer's old SIGSEGV in
+            # rcl_guard_condition_get_options, on a non-main thread, at exit).
             try:
                 self._executor.remove_node(self.node)
                 self._executor.shutdown(timeout_sec=1.0)

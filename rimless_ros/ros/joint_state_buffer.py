@@ -219,7 +219,7 @@ class JointStateBuffer:
 
     def append_raw(self, data: bytes) -> None:
         """Append one serialized JointState; decoded (and counted) by :meth:`take`."""
-        if len(self._t) + len(self._raw) >= MAX_BUFFERED:
+        if len(self) >= MAX_BUFFERED:
             self.overflow += 1
             return
         self._raw.append(data)
