@@ -15,9 +15,12 @@ median of ``--runs`` (>= 3) interleaved runs, with the load average printed:
    (target <= 3 us).
 2. ``sweep`` on a G x G grid (G = 2000): the map computation
    (``cli.sweep.compute_maps``) against writing the ``.npz`` (no zlib), the
-   ``.npz`` with ``--compress`` and the ``.csv``; targets: npz and csv write
-   <= compute.  And ``rimless sweep`` (.npz and .csv) as fresh processes:
-   peak RSS against the bytes of the maps (target <= 3x).
+   ``.npz`` with ``--compress`` and the ``.csv``, each with ``sweep.save``
+   (what ``rimless sweep --out`` does once the maps exist) into a new file;
+   targets: npz and csv write <= compute, on min and on median.  And
+   ``rimless sweep`` (.npz and .csv) as fresh processes: peak memory (the
+   process's peak RSS, and the peak PSS summed over it and its CSV worker
+   processes) against the bytes of the maps (target <= 3x).
 
 Usage: ``.venv/bin/python bench/bench_cli_output.py [--runs 3] [--steps N] [--grid G]``.
 A script, not a test: it prints ``MISSED`` next to a missed target and exits 0.
@@ -84,6 +87,47 @@ def run_measured(argv: list) -> tuple:
             raise SystemExit(f'{argv[:4]}... exited {code}')
         peak_kb = float(rss.read().split()[-1])
     return wall, peak_kb / 1024.0
+
+
+def tree_pss_peak(argv: list, period: float = 0.005) -> float:
+    """
+    Run ``argv`` (stdout to /dev/null); return the peak [MB] of the summed PSS of its tree.
+
+    PSS (proportional set size, /proc/PID/smaps_rollup) shares each page
+    among the processes that map it, so the sum over the process and its
+    worker processes (``rimless sweep`` forks some for a CSV) is the memory
+    they take together; RSS would count the maps the workers share with
+    their parent once per process.  Sampled every ``period`` seconds.
+    """
+    def tree(pid: int) -> list:
+        pids = [pid]
+        try:
+            for task in os.listdir(f'/proc/{pid}/task'):
+                with open(f'/proc/{pid}/task/{task}/children') as fh:
+                    for child in fh.read().split():
+                        pids += tree(int(child))
+        except OSError:
+            pass
+        return pids
+
+    def pss_kb(pid: int) -> int:
+        try:
+            with open(f'/proc/{pid}/smaps_rollup') as fh:
+                for line in fh:
+                    if line.startswith('Pss:'):
+                        return int(line.split()[1])
+        except (OSError, ValueError):
+            pass
+        return 0
+    with open(os.devnull, 'wb') as null:
+        proc = subprocess.Popen(argv, stdout=null, stderr=subprocess.DEVNULL)
+        peak = 0
+        while proc.poll() is None:
+            peak = max(peak, sum(pss_kb(pid) for pid in tree(proc.pid)))
+            time.sleep(period)
+    if proc.returncode != 0:
+        raise SystemExit(f'{argv[:4]}... exited {proc.returncode}')
+    return peak / 1024.0
 
 
 SPAWN_CODE = (
@@ -168,47 +212,59 @@ def bench_simulate(runs: int, steps: int) -> None:
 
 def bench_sweep(runs: int, grid: int) -> None:
     """Print the sweep rows."""
-    from rimless_ros.cli import sweep
+    from rimless_ros.cli import sweep, sweep_csv
     alpha = np.linspace(0.01, math.pi / 2 - 0.01, grid)
     phi = np.linspace(0.001, 1.0, grid)
     omega = math.sqrt(9.81)
     rows = {'compute (compute_maps)': [], 'write .npz (np.savez, default)': [],
             'write .npz --compress (savez_compressed)': [], 'write .csv (vectorized)': []}
     rss = {'.npz': [], '.csv': [], 'start-up (2 x 2 grid)': []}
+    pss = {'.npz': [], '.csv': []}
     with tempfile.TemporaryDirectory() as tmp:
         npz, npz_z, csv, tiny = (os.path.join(tmp, n)
                                  for n in ('m.npz', 'z.npz', 'm.csv', 't.npz'))
         array_bytes = 0
+
+        def save(path, maps, compress=False):
+            # What `rimless sweep --out PATH` does after computing, into a new
+            # file: the previous one is removed (untimed) first.
+            for old in (path, path[:-4] + '.json'):
+                if os.path.exists(old):
+                    os.unlink(old)
+            return timed(lambda: sweep.save(path, alpha, phi, maps, compress=compress))
         for _ in range(runs):
             start = time.perf_counter()
             maps = sweep.compute_maps(alpha, phi, omega)
             rows['compute (compute_maps)'].append(time.perf_counter() - start)
             array_bytes = sum(v.nbytes for v in maps.values()) + alpha.nbytes + phi.nbytes
-            rows['write .npz (np.savez, default)'].append(
-                timed(lambda m=maps: sweep.write_npz(npz, alpha, phi, m)))
-            rows['write .npz --compress (savez_compressed)'].append(
-                timed(lambda m=maps: sweep.write_npz(npz_z, alpha, phi, m, compress=True)))
-
-            def write_csv(m=maps):
-                with open(csv, 'wb') as fh:
-                    sweep.write_csv(fh, alpha, phi, m)
-            rows['write .csv (vectorized)'].append(timed(write_csv))
+            rows['write .npz (np.savez, default)'].append(save(npz, maps))
+            rows['write .npz --compress (savez_compressed)'].append(save(npz_z, maps, True))
+            rows['write .csv (vectorized)'].append(save(csv, maps))
             maps = None
             for ext, path in (('.npz', npz), ('.csv', csv)):
+                os.unlink(path)
                 _, peak = run_measured(rimless() + [
                     'sweep', '--out', path, '--alpha-n', str(grid), '--phi-n', str(grid),
                     '--quiet'])
                 rss[ext].append(peak)
+                os.unlink(path)
+                pss[ext].append(tree_pss_peak(rimless() + [
+                    'sweep', '--out', path, '--alpha-n', str(grid), '--phi-n', str(grid),
+                    '--quiet']))
             _, peak = run_measured(rimless() + ['sweep', '--out', tiny, '--alpha-n', '2',
                                                 '--phi-n', '2', '--quiet'])
             rss['start-up (2 x 2 grid)'].append(peak)
         sizes = {'.npz': os.path.getsize(npz), '.npz --compress': os.path.getsize(npz_z),
                  '.csv': os.path.getsize(csv)}
-    compute = min(rows['compute (compute_maps)'])
+    compute, compute_median = stats(rows['compute (compute_maps)'])
     print(f'### sweep, {grid} x {grid} grid ({grid * grid} cells, maps '
           f'{array_bytes / 2 ** 20:.0f} MiB)\n')
-    print('| step | min [s] | median [s] | min / compute min | target |')
-    print('|---|---:|---:|---:|---|')
+    print(f'Each write is `sweep.save` (what `rimless sweep --out` does after computing) into '
+          f'a new file; the CSV is laid out by {sweep_csv.default_workers()} worker '
+          f'processes.\n')
+    print('| step | min [s] | median [s] | min / compute min | median / compute median '
+          '| target |')
+    print('|---|---:|---:|---:|---:|---|')
     for label, values in rows.items():
         lo, med = stats(values)
         if label.startswith('compute'):
@@ -216,20 +272,25 @@ def bench_sweep(runs: int, grid: int) -> None:
         elif 'compress' in label:
             verdict = 'optional'
         else:
-            verdict = ('ok' if lo <= compute else 'MISSED') + ' (<= 1x)'
-        print(f'| {label} | {lo:.2f} | {med:.2f} | {lo / compute:.2f}x | {verdict} |')
+            ok = lo <= compute and med <= compute_median
+            verdict = ('ok' if ok else 'MISSED') + ' (<= 1x, min and median)'
+        print(f'| {label} | {lo:.2f} | {med:.2f} | {lo / compute:.2f}x '
+              f'| {med / compute_median:.2f}x | {verdict} |')
     print('\nfile sizes: ' + ', '.join(f'{k} {v / 2 ** 20:.0f} MiB' for k, v in sizes.items()))
     start_up = max(rss.pop('start-up (2 x 2 grid)'))
-    print(f'\n`rimless sweep` as a process (peak RSS; start-up, a 2 x 2 grid: {start_up:.0f} MB):'
-          '\n')
-    print('| process | peak RSS max [MB] | RSS / map bytes | (RSS - start-up) / map bytes '
-          '| target |')
-    print('|---|---:|---:|---:|---|')
+    print(f'\n`rimless sweep` as a process (peak RSS from GNU time, of the process alone; '
+          f'peak PSS summed over the process and its CSV workers, sampled every 5 ms; '
+          f'start-up, a 2 x 2 grid: {start_up:.0f} MB RSS):\n')
+    print('| process | peak RSS max [MB] | peak tree PSS max [MB] | memory / map bytes '
+          '| (memory - start-up) / map bytes | target |')
+    print('|---|---:|---:|---:|---:|---|')
     for ext, values in rss.items():
-        ratio = max(values) * 2 ** 20 / array_bytes
-        above = (max(values) - start_up) * 2 ** 20 / array_bytes
-        print(f'| `--out maps{ext}` | {max(values):.0f} | {ratio:.2f}x | {above:.2f}x | '
-              f'{"ok" if ratio <= 3 else "MISSED"} (RSS <= 3x) |')
+        memory = max(max(values), max(pss[ext]))
+        ratio = memory * 2 ** 20 / array_bytes
+        above = (memory - start_up) * 2 ** 20 / array_bytes
+        print(f'| `--out maps{ext}` | {max(values):.0f} | {max(pss[ext]):.0f} | {ratio:.2f}x '
+              f'| {above:.2f}x | {"ok" if ratio <= 3 else "MISSED"} (memory <= 3x; memory = '
+              f'the larger of the two) |')
 
 
 def main() -> None:

@@ -27,3 +27,10 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-pyarrow-pip:
+  debian:
+    pip:
+      packages: [pyarrow]
+  ubuntu:
+    pip:
+      packages: [pyarrow]

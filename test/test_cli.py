@@ -401,9 +401,9 @@ def test_float_text_words_in_place_with_a_separator():
     assert float_text.format_floats(np.array([])).shape == (0, float_text.WIDTH)
 
 
-def test_sweep_csv_text_does_not_depend_on_chunks_or_threads(tmp_path, monkeypatch):
+def test_sweep_csv_text_does_not_depend_on_chunks_or_workers(tmp_path, monkeypatch):
     import io
-    from rimless_ros.cli import sweep
+    from rimless_ros.cli import sweep, sweep_csv
     alpha = np.linspace(0.01, math.pi / 2 - 0.01, 13)
     phi = np.linspace(0.001, 1.0, 11)
     maps = sweep.compute_maps(alpha, phi, math.sqrt(9.81))
@@ -419,23 +419,21 @@ def test_sweep_csv_text_does_not_depend_on_chunks_or_threads(tmp_path, monkeypat
                 + [_documented_text(maps[k][i, j]) for k in ('F', 't_star', 't_nonlinear')]
                 + [str(int(maps[k][i, j])) for k in ('walks_linear', 'walks_nonlinear')]))
     expected = ('\n'.join(lines) + '\n').encode()
-    # Whole grid lines per chunk, several lines, parts of lines (7 < 11 cells).
-    # Tasks of 1 and 3 chunks for the worker threads.
-    for cells, threads, tasks in ((sweep.CSV_CHUNK_CELLS, 0, 8), (sweep.CSV_CHUNK_CELLS, 2, 8),
-                                  (7, 0, 8), (7, 1, 3), (7, 3, 1), (40, 2, 3), (1, 2, 8)):
-        monkeypatch.setattr(sweep, 'CSV_CHUNK_CELLS', cells)
-        monkeypatch.setattr(sweep, 'CSV_TASK_CHUNKS', tasks)
+    # Whole grid lines per chunk, several lines, parts of lines (7 < 11 cells);
+    # tasks of 1 and 3 chunks for 1-3 worker processes, and none.
+    for cells, workers, tasks in ((sweep_csv.CSV_CHUNK_CELLS, 0, 8),
+                                  (sweep_csv.CSV_CHUNK_CELLS, 2, 8), (7, 0, 8), (7, 1, 3),
+                                  (7, 3, 1), (40, 2, 3), (1, 2, 8)):
+        monkeypatch.setattr(sweep_csv, 'CSV_CHUNK_CELLS', cells)
+        monkeypatch.setattr(sweep_csv, 'CSV_TASK_CHUNKS', tasks)
         memory = io.BytesIO()
-        sweep.write_csv(memory, alpha, phi, maps, threads=threads)
-        assert memory.getvalue() == expected, (cells, threads)
-        path = tmp_path / f'm{cells}-{threads}.csv'
+        sweep_csv.write_csv(memory, alpha, phi, maps, workers=workers)
+        assert memory.getvalue() == expected, (cells, workers)
+        path = tmp_path / f'm{cells}-{workers}.csv'
         with open(path, 'wb') as fh:
-            sweep.write_csv(fh, alpha, phi, maps, threads=threads)
-        assert path.read_bytes() == expected, (cells, threads)
-    # The write-back hint is used for a regular file on Linux, never for memory.
-    with open(tmp_path / 'x.csv', 'wb') as fh:
-        assert (sweep._Writeback(fh).fd is not None) == sys.platform.startswith('linux')
-    assert sweep._Writeback(io.BytesIO()).fd is None
+            sweep_csv.write_csv(fh, alpha, phi, maps, workers=workers)
+        assert path.read_bytes() == expected, (cells, workers)
+    assert sweep_csv.default_workers() >= 1
 
 
 def test_impact_lines_mixed_directions_and_non_finite_values_stay_strict_json():

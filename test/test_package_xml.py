@@ -13,6 +13,7 @@ RUN_DEPS = (
     'rcl_interfaces', 'diagnostic_msgs', 'python3-numpy', 'python3-scipy',
     'python3-matplotlib', 'python3-tqdm',
     'python3-rerun-sdk-pip', 'python3-rosbags-pip', 'python3-mcap-pip',
+    'python3-pyarrow-pip',
 )
 TEST_DEPS = ('ament_flake8', 'ament_pep257', 'python3-pytest', 'python3-hypothesis')
 CONSOLE_SCRIPTS = (

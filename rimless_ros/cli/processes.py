@@ -1,6 +1,8 @@
 """
 Start and stop the node executables as child processes (demo, benchmarks).
 
+(:func:`die_with_parent` also serves the ``rimless sweep`` CSV worker processes.)
+
 The children get the loopback-only DDS environment
 (:func:`rimless_ros.ros.dds_profile.ros_env`, docs/network.md: the project never
 discovers other hosts, and no other host reaches the children) and write their output to temporary
@@ -73,11 +75,22 @@ def child_preexec(death_signal: Optional[int], parent_pid: int) -> Callable[[], 
         except ValueError:  # forked from another thread than the main thread
             if _SIGNAL is not None:
                 _SIGNAL(int(signal.SIGINT), 0)  # 0 = SIG_DFL
-        if death_signal is not None and _PRCTL is not None:
-            _PRCTL(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
-            if os.getppid() != parent_pid:
-                os.kill(os.getpid(), death_signal)
+        if death_signal is not None:
+            die_with_parent(death_signal, parent_pid)
     return preexec
+
+
+def die_with_parent(death_signal: int, parent_pid: int) -> None:
+    """
+    Have the kernel send ``death_signal`` to this (forked) process when its parent dies.
+
+    Sent at once if the parent ``parent_pid`` already died (this process was
+    re-parented before the call).  Nothing off Linux.
+    """
+    if _PRCTL is not None:
+        _PRCTL(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), death_signal)
 
 
 def node_command(executable: str, module: str) -> List[str]:

@@ -7,11 +7,9 @@ computed:
 
 * ``.npz``: the arrays as they are (``np.savez``, no zlib; ``--compress``
   for ``np.savez_compressed``), plus a ``.json`` summary;
-* ``.csv``: long format, one row per cell, built by a vectorized formatter
-  (:mod:`rimless_ros.cli.float_text`: 17 significant digits, reads back to
-  the same floats) in chunks of :data:`CSV_CHUNK_CELLS` cells, laid out by
-  :data:`CSV_THREADS` worker threads while the calling thread writes them in
-  order (same bytes for any number of threads) and starts their write-back.
+* ``.csv``: long format, one row per cell (:mod:`rimless_ros.cli.sweep_csv`:
+  a vectorized formatter, 17 significant digits that read back to the same
+  floats, laid out by forked worker processes).
 
 A grid that needs more than :data:`SWEEP_MEMORY_CAP` bytes of maps
 (:data:`SWEEP_BYTES_PER_CELL` per cell) is refused with exit status 2.
@@ -21,11 +19,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import stat
+import signal
 import sys
-import threading
-from typing import Any, BinaryIO, Deque, Dict, List, Optional
+from typing import Any, BinaryIO, Dict, List, Optional
 
 import numpy as np
 
@@ -36,6 +32,7 @@ from rimless_ros.core.reporting import dumps
 
 SWEEP_FIELDS = ('phi_min_linear', 'phi_min_nonlinear', 'phi_max', 'F', 't_star',
                 't_nonlinear', 'walks_linear', 'walks_nonlinear')
+"""The maps, in the order of the CSV columns after alpha and phi."""
 ALPHA_FIELDS = SWEEP_FIELDS[:3]
 """Maps over alpha only (1-D); the others are over alpha x phi (2-D)."""
 
@@ -50,15 +47,6 @@ SWEEP_MAX_CELLS = SWEEP_MEMORY_CAP // SWEEP_BYTES_PER_CELL
 
 COMPUTE_CHUNK_CELLS = 200_000
 """Cells per :func:`theory.sweep` call (bounds its temporaries)."""
-
-CSV_CHUNK_CELLS = 8192
-"""Cells formatted per CSV chunk (about 1.8 MB of row buffer, cache-friendly)."""
-
-CSV_TASK_CHUNKS = 4
-"""Chunks per task handed to a CSV worker thread (about 5.6 MB of text)."""
-
-CSV_THREADS = 2
-"""Threads that lay out CSV chunks while the calling thread writes them."""
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -126,26 +114,28 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     if not (out.endswith('.csv') or out.endswith('.npz')):
         raise UsageError(f'--out must end in .csv or .npz, got {out!r}')
-    out_dir = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
-        raise UsageError(f'cannot write {out!r}: directory {out_dir!r} does not exist or is '
-                         'not writable')
+    from rimless_ros.cli import files
+    try:
+        files.check_writable(out)
+    except OSError as exc:
+        raise UsageError(f'cannot write {out!r}: {exc}') from None
     omega = math.sqrt(args.gravity / args.leg_length)
     alpha = np.linspace(args.alpha_min, args.alpha_max, args.alpha_n)
     phi = np.linspace(args.phi_min, args.phi_max, args.phi_n)
     maps = compute_maps(alpha, phi, omega, quiet=args.quiet)
     summary = sweep_summary(alpha, phi, maps)
     summary.update(out=out, omega=omega, gravity=args.gravity, leg_length=args.leg_length)
+    # SIGTERM while writing: remove the partial file (files.replacing) and exit 143.
+    previous = signal.signal(signal.SIGTERM, _terminated)
     try:
+        save(out, alpha, phi, maps, compress=args.compress)
         if out.endswith('.npz'):
-            write_npz(out, alpha, phi, maps, compress=args.compress)
-            with open(out[:-4] + '.json', 'w') as fh:
-                fh.write(dumps(summary, indent=2))
-        else:
-            with open(out, 'wb') as fh:
-                write_csv(fh, alpha, phi, maps)
+            with files.replacing(out[:-4] + '.json') as fh:
+                fh.write(dumps(summary, indent=2).encode())
     except OSError as exc:
-        raise UsageError(f'cannot write {out!r}: {exc.strerror}') from None
+        raise UsageError(f'cannot write {out!r}: {exc.strerror or exc}') from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if args.json:
         print_json(summary)
     else:
@@ -153,6 +143,13 @@ def run(args: argparse.Namespace) -> int:
         for key, value in summary.items():
             print(f'  {key}: {format_value(value)}')
     return 0
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    """SIGTERM handler while the output is written: unwind (the partial file goes), exit 143."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: a second one must not cut the cleanup
+    sys.stderr.write('rimless sweep: terminated; the output was not written\n')
+    raise SystemExit(128 + signum)
 
 
 def sweep_summary(alpha: Any, phi: Any, maps: Dict[str, Any]) -> Dict[str, Any]:
@@ -177,174 +174,25 @@ def sweep_summary(alpha: Any, phi: Any, maps: Dict[str, Any]) -> Dict[str, Any]:
     }
 
 
-def write_npz(path: str, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.ndarray],
+def save(path: str, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.ndarray],
+         compress: bool = False) -> None:
+    """
+    Write the grid and maps to ``path``: ``.npz`` (:func:`write_npz`) or ``.csv``.
+
+    The file appears complete or not at all (:func:`files.replacing`); the
+    CSV comes from :func:`rimless_ros.cli.sweep_csv.write_csv`.
+    """
+    from rimless_ros.cli import files
+    with files.replacing(path) as fh:
+        if path.endswith('.npz'):
+            write_npz(fh, alpha, phi, maps, compress=compress)
+        else:
+            from rimless_ros.cli import sweep_csv
+            sweep_csv.write_csv(fh, alpha, phi, maps)
+
+
+def write_npz(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.ndarray],
               compress: bool = False) -> None:
-    """Write the grid and maps as an ``.npz`` (zlib only with ``compress``)."""
-    save = np.savez_compressed if compress else np.savez
-    save(path, alpha=alpha, phi=phi, **maps)
-
-
-def write_csv(fh: BinaryIO, alpha: np.ndarray, phi: np.ndarray,
-              maps: Dict[str, np.ndarray], threads: int = CSV_THREADS) -> None:
-    """
-    Write the long-format CSV: a header, then one row per cell (alpha-major).
-
-    Columns: alpha, phi, the :data:`SWEEP_FIELDS` (walks_* as 0/1).  Each
-    value is formatted once: the alpha and phi columns and the 1-D maps per
-    grid line, the 2-D float maps per chunk of :data:`CSV_CHUNK_CELLS` cells
-    (:func:`float_text.format_words`); the rows of a chunk are laid out as one
-    NUL-padded byte matrix (from a template that holds the phi texts and the
-    separators) and written without the padding.  ``threads`` workers lay out
-    tasks of :data:`CSV_TASK_CHUNKS` chunks while this thread writes them in
-    order (numpy releases the GIL in its loops, the file write in the system
-    call); at most 2 x ``threads`` tasks are in flight, and the bytes do not
-    depend on ``threads`` (0: no worker threads).
-    """
-    from rimless_ros.cli import float_text
-    fh.write((','.join(('alpha', 'phi') + SWEEP_FIELDS) + '\n').encode())
-    na, nph = len(alpha), len(phi)
-    layout = _CsvLayout(alpha, phi, maps)
-    rows = max(1, CSV_CHUNK_CELLS // nph)  # whole grid lines per block ...
-    cols = min(nph, CSV_CHUNK_CELLS)        # ... or part of one, for very long lines
-
-    local = threading.local()  # each thread's block, reused while its span shape holds
-
-    def chunk(i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
-        # The template bytes (phi, separators, padding) are never written
-        # below: a block of the same shape and columns needs no new copy.
-        key = (i1 - i0, j0, j1)
-        if getattr(local, 'key', None) != key:
-            local.block = np.empty((i1 - i0, j1 - j0, layout.width), dtype=np.uint8)
-            local.block[...] = layout.template[j0:j1]
-            local.key = key
-        block = local.block
-        block[:, :, layout.alpha] = layout.alpha_text[i0:i1, None, :]
-        block[:, :, layout.lines] = layout.lines_text[i0:i1, None, :]
-        # F, t_star, t_nonlinear in one call (fewer, longer numpy passes):
-        # words (3, cells, 4), straight into the rows.
-        at = layout.float_words
-        words = block.reshape(-1, layout.width).view(np.uint64)[:, at:at + 12]
-        values = np.stack([maps[key][i0:i1, j0:j1] for key in ('F', 't_star', 't_nonlinear')])
-        float_text.format_words(values, out=words.reshape(-1, 3, 4).transpose(1, 0, 2),
-                                end=b',')
-        for key, at in zip(('walks_linear', 'walks_nonlinear'), layout.walks):
-            block[:, :, at] = maps[key][i0:i1, j0:j1]
-            block[:, :, at] += ord('0')
-        flat = block.reshape(-1)
-        return flat[flat != 0]
-
-    spans = [(i0, min(na, i0 + rows), j0, min(nph, j0 + cols))
-             for i0 in range(0, na, rows) for j0 in range(0, nph, cols)]
-    out = _Writeback(fh)
-    if threads <= 0:  # everything in this thread
-        for span in spans:
-            out.write(chunk(*span))
-        return
-
-    def task(batch: List[Any]) -> List[np.ndarray]:
-        return [chunk(*span) for span in batch]
-    # A task of CSV_TASK_CHUNKS chunks per hand-over between threads: on a
-    # busy machine each wake-up of a waiting thread can cost a time slice.
-    batches = [spans[k:k + CSV_TASK_CHUNKS] for k in range(0, len(spans), CSV_TASK_CHUNKS)]
-    from collections import deque
-    from concurrent.futures import Future, ThreadPoolExecutor
-    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix='sweep-csv') as pool:
-        pending: Deque[Future] = deque()
-        for batch in batches:
-            if len(pending) >= 2 * threads:
-                for text in pending.popleft().result():
-                    out.write(text)
-            pending.append(pool.submit(task, batch))
-        while pending:
-            for text in pending.popleft().result():
-                out.write(text)
-
-
-class _Writeback:
-    """
-    Write chunks to a binary file and start the kernel's write-back of each.
-
-    On Linux, ``sync_file_range(SYNC_FILE_RANGE_WRITE)`` after each chunk
-    (without waiting for it) keeps the dirty page cache of a large CSV small
-    and does the block allocation as the file grows, in this thread, instead
-    of all at once in ``close()`` (ext4 flushes a truncated and rewritten
-    file there) or when the kernel throttles the writer.  Elsewhere, or for
-    a pipe or an in-memory file, it only writes.
-    """
-
-    def __init__(self, fh: BinaryIO) -> None:
-        self.fh = fh
-        self.fd: Optional[int] = None
-        self.pos = 0
-        sync_file_range = _sync_file_range()
-        if sync_file_range is None:
-            return
-        try:
-            fd, pos = fh.fileno(), fh.tell()
-            regular = stat.S_ISREG(os.fstat(fd).st_mode)
-        except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both
-            return
-        if regular:
-            self.fd, self.pos, self.sync_file_range = fd, pos, sync_file_range
-
-    def write(self, data: np.ndarray) -> None:
-        """Write ``data`` (a uint8 array) and start its write-back."""
-        self.fh.write(data)
-        if self.fd is not None:
-            self.sync_file_range(self.fd, self.pos, data.nbytes, _SYNC_FILE_RANGE_WRITE)
-            self.pos += data.nbytes
-
-
-_SYNC_FILE_RANGE_WRITE = 2
-"""From <fcntl.h>: start write-out of the range's dirty pages, do not wait."""
-
-
-def _sync_file_range() -> Any:
-    """Return libc's ``sync_file_range`` (ctypes, releases the GIL), or None off Linux."""
-    if not sys.platform.startswith('linux'):
-        return None
-    import ctypes
-    try:
-        function = ctypes.CDLL(None, use_errno=True).sync_file_range
-    except (AttributeError, OSError):
-        return None
-    function.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
-    function.restype = ctypes.c_int
-    return function
-
-
-class _CsvLayout:
-    """
-    The NUL-padded byte layout of a CSV row (see :func:`write_csv`).
-
-    Bytes: the texts of alpha, phi and the 1-D maps (each packed to its
-    longest text) with their commas, NULs up to a multiple of 8 bytes, then
-    F, t_star, t_nonlinear as 4 uint64 words each from word ``float_words`` on
-    (written in place by
-    :func:`float_text.format_words`, each with its comma), then one word
-    ``w,w`` and the newline.  The ``template`` holds the commas, the newline
-    and phi_j.
-    """
-
-    def __init__(self, alpha: np.ndarray, phi: np.ndarray,
-                 maps: Dict[str, np.ndarray]) -> None:
-        from rimless_ros.cli import float_text
-        texts = [float_text.pack(float_text.format_floats(v))
-                 for v in [alpha, phi] + [maps[k] for k in ALPHA_FIELDS]]
-        comma = np.full((len(alpha), 1), ord(','), dtype=np.uint8)
-        self.alpha_text = texts[0]
-        # phi_min_linear, phi_min_nonlinear, phi_max: one field of the grid line.
-        self.lines_text = np.concatenate([texts[2], comma, texts[3], comma, texts[4]], axis=1)
-        wa, wp, wl = texts[0].shape[1], texts[1].shape[1], self.lines_text.shape[1]
-        self.alpha = slice(0, wa)
-        phi_slot = slice(wa + 1, wa + 1 + wp)
-        self.lines = slice(phi_slot.stop + 1, phi_slot.stop + 1 + wl)
-        head = 8 * -(-(self.lines.stop + 1) // 8)
-        self.float_words = head // 8
-        tail = head + 3 * 32
-        self.walks = [tail, tail + 2]
-        self.width = tail + 8
-        self.template = np.zeros((len(phi), self.width), dtype=np.uint8)
-        self.template[:, [wa, phi_slot.stop, self.lines.stop, tail + 1]] = ord(',')
-        self.template[:, tail + 3] = ord('\n')
-        self.template[:, phi_slot] = texts[1]
+    """Write the grid and maps as an ``.npz`` to ``fh`` (zlib only with ``compress``)."""
+    writer = np.savez_compressed if compress else np.savez
+    writer(fh, alpha=alpha, phi=phi, **maps)
