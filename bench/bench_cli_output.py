@@ -11,8 +11,8 @@ median of ``--runs`` (>= 3) interleaved runs, with the load average printed:
    records as dicts (from the columns, the cheapest way) and writes them
    with ``json.dumps`` (C encoder, compact separators).  Targets: wall <=
    1.5x the baseline, RSS <= 200 MB.  Also the output cost per impact in
-   process: formatting the chunks of ``ImpactStream`` minus iterating them
-   (target <= 3 us).
+   process: formatting the chunks of ``ImpactStream`` minus iterating them,
+   each the least of 3 interleaved timings per run (target <= 3 us).
 2. ``sweep`` on a G x G grid (G = 2000): the map computation
    (``cli.sweep.compute_maps``) against writing the ``.npz`` (no zlib), the
    ``.npz`` with ``--compress`` and the ``.csv``, each with ``sweep.save``
@@ -150,8 +150,14 @@ def stats(values: list) -> tuple:
     return min(values), statistics.median(values)
 
 
-def output_cost_per_impact(steps: int) -> tuple:
-    """Return (iterate-only, iterate+format) seconds for ImpactStream over ``steps``."""
+def output_cost_per_impact(steps: int, repeats: int = 3) -> tuple:
+    """
+    Return (iterate-only, iterate+format) seconds for ImpactStream over ``steps``.
+
+    Each is the least of ``repeats`` interleaved timings: the cost is a
+    difference of two ~0.5 s timings, which one disturbance of either would
+    otherwise swing by more than itself.
+    """
     from rimless_ros.cli.simulate import impact_lines
     from rimless_ros.core.params import WheelParams
     from rimless_ros.core.streaming import ImpactStream
@@ -164,7 +170,8 @@ def output_cost_per_impact(steps: int) -> tuple:
     def fmt():
         for chunk in ImpactStream(p, 'nonlinear', steps):
             impact_lines(chunk)
-    return timed(iterate), timed(fmt)
+    times = [(timed(iterate), timed(fmt)) for _ in range(repeats)]
+    return min(t[0] for t in times), min(t[1] for t in times)
 
 
 def bench_simulate(runs: int, steps: int) -> None:
@@ -207,7 +214,8 @@ def bench_simulate(runs: int, steps: int) -> None:
     lo, med = stats(cost)
     print(f'\noutput cost in process (format - iterate ImpactStream, '
           f'{min(steps, 200_000)} steps): min {1e6 * lo:.2f} us/impact, median '
-          f'{1e6 * med:.2f} us/impact; target <= 3 us: {"ok" if lo <= 3e-6 else "MISSED"}\n')
+          f'{1e6 * med:.2f} us/impact; target <= 3 us (min and median): '
+          f'{"ok" if med <= 3e-6 else "MISSED"}\n')
 
 
 def bench_sweep(runs: int, grid: int) -> None:
