@@ -18,7 +18,7 @@ computation of the maps):
   the calling process writes the slots to the file in order
   (:class:`rimless_ros.cli.files.StreamWriter`: O_DIRECT from a writer
   thread).  Processes, not threads: a chunk is ~80 short numpy calls, and
-  two threads handing the GIL to each other at each of them ran 1.0-1.3x
+  two threads handing the GIL to each other at each of them ran 1.0-1.2x
   faster than one, at 1.5x the CPU.
 
 The bytes do not depend on the number of workers or on the chunk sizes
