@@ -21,6 +21,7 @@ import argparse
 import math
 import signal
 import sys
+import threading
 from typing import Any, BinaryIO, Dict, List, Optional
 
 import numpy as np
@@ -125,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
     maps = compute_maps(alpha, phi, omega, quiet=args.quiet)
     summary = sweep_summary(alpha, phi, maps)
     summary.update(out=out, omega=omega, gravity=args.gravity, leg_length=args.leg_length)
-    # SIGTERM while writing: remove the partial file (files.replacing) and exit 143.
-    previous = signal.signal(signal.SIGTERM, _terminated)
+    # SIGTERM while writing: remove the partial file (files.replacing) and exit 143
+    # (signal handlers belong to the main thread; elsewhere SIGTERM stays as it is).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminated) if main_thread else None
     try:
         save(out, alpha, phi, maps, compress=args.compress)
         if out.endswith('.npz'):
@@ -135,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f'cannot write {out!r}: {exc.strerror or exc}') from None
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     if args.json:
         print_json(summary)
     else:
