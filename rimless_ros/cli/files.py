@@ -36,16 +36,12 @@ def replacing(path: str) -> Iterator[BinaryIO]:
     Yield a new binary file next to ``path`` that takes ``path``'s place once complete.
 
     The text goes to a hidden ``.NAME.<pid>.<random>.part`` file in the same
-    directory (mode 0666 minus the umask, as ``open`` gives).  When the block
-    ends normally the old ``path`` is removed and the new file renamed to it;
-    on any exception (Ctrl-C, a full disk, a failed worker) the partial file
-    is removed and ``path`` is left as it was.  A symbolic link ``path`` is
-    followed: its target is replaced.
-
-    Why remove-then-rename rather than ``os.replace``: ext4 (``auto_da_alloc``)
-    flushes a file renamed over another, or truncated and rewritten, before
-    the call returns, which cost ~0.3 s for a 700 MB CSV; a rename to a free
-    name does not.  The cost is a moment without ``path``.
+    directory (mode 0666 minus the umask, as ``open`` gives), which
+    ``os.replace`` renames to ``path`` (atomically: there is always the old
+    or the new file) when the block ends normally.  On any exception (Ctrl-C,
+    a full disk, a failed worker) the partial file is removed and ``path``
+    is left as it was.  A symbolic link ``path`` is followed: its target is
+    replaced.
     """
     real = os.path.realpath(path)
     directory, name = os.path.split(real)
@@ -60,34 +56,11 @@ def replacing(path: str) -> Iterator[BinaryIO]:
     try:
         with os.fdopen(fd, 'wb') as fh:
             yield fh
+        os.replace(part, real)
     except BaseException:
-        with contextlib.suppress(OSError):
+        with contextlib.suppress(OSError):  # (gone already if replaced)
             os.unlink(part)
         raise
-    with _signals_deferred():  # no Ctrl-C between removing the old file and the rename
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(real)
-        os.rename(part, real)  # should this fail, the OSError names the complete .part file
-
-
-@contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM (Python handlers) for the block; deliver them after it."""
-    import signal
-    import threading
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught = []
-    previous = {sig: signal.signal(sig, lambda signum, _: caught.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
-        if caught:
-            signal.raise_signal(caught[0])
 
 
 DIRECT_BLOCK = 4096
