@@ -26,6 +26,7 @@ from typing import Any, BinaryIO, Dict, List, Optional
 
 import numpy as np
 
+from rimless_ros.cli import files
 from rimless_ros.cli.args import (add_physics_arguments, finite_float, format_value,
                                   positive_int, print_json, UsageError)
 from rimless_ros.core.params import WheelParams
@@ -115,7 +116,6 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     if not (out.endswith('.csv') or out.endswith('.npz')):
         raise UsageError(f'--out must end in .csv or .npz, got {out!r}')
-    from rimless_ros.cli import files
     try:
         files.check_writable(out)
     except OSError as exc:
@@ -186,7 +186,6 @@ def save(path: str, alpha: np.ndarray, phi: np.ndarray, maps: Dict[str, np.ndarr
     The file appears complete or not at all (:func:`files.replacing`); the
     CSV comes from :func:`rimless_ros.cli.sweep_csv.write_csv`.
     """
-    from rimless_ros.cli import files
     with files.replacing(path) as fh:
         if path.endswith('.npz'):
             write_npz(fh, alpha, phi, maps, compress=compress)

@@ -199,7 +199,7 @@ class _Chunks:
         self.task_bytes = max(sum((i1 - i0) * (j1 - j0) for i0, i1, j0, j1 in task)
                               for task in self.tasks) * self.layout.width
         """An upper bound of a task's text [bytes] (its row matrices with the NULs)."""
-        self._key: Optional[Tuple[int, int, int]] = None
+        self._shape: Optional[Tuple[int, int, int]] = None
         self._block = np.empty(0, dtype=np.uint8)
 
     def text(self, span: Tuple[int, int, int, int]) -> np.ndarray:
@@ -208,11 +208,11 @@ class _Chunks:
         layout, maps = self.layout, self.maps
         # The template bytes (phi, separators, padding) are never written
         # below: a block of the same shape and columns needs no new copy.
-        key = (i1 - i0, j0, j1)
-        if self._key != key:
+        shape = (i1 - i0, j0, j1)
+        if self._shape != shape:
             self._block = np.empty((i1 - i0, j1 - j0, layout.width), dtype=np.uint8)
             self._block[...] = layout.template[j0:j1]
-            self._key = key
+            self._shape = shape
         block = self._block
         block[:, :, layout.alpha] = layout.alpha_text[i0:i1, None, :]
         block[:, :, layout.lines] = layout.lines_text[i0:i1, None, :]
@@ -223,9 +223,9 @@ class _Chunks:
         words = float_text.format_words(values, end=b',')
         at = layout.float_words
         block.view(np.uint64)[:, :, at:at + 12] = words.reshape(i1 - i0, j1 - j0, 12)
-        for key, at in zip(WALK_FIELDS, layout.walks):
-            block[:, :, at] = maps[key][i0:i1, j0:j1]
-            block[:, :, at] += ord('0')
+        for key, byte in zip(WALK_FIELDS, layout.walks):
+            block[:, :, byte] = maps[key][i0:i1, j0:j1]
+            block[:, :, byte] += ord('0')
         return without_nul(block.reshape(-1))
 
 
