@@ -490,9 +490,10 @@ def probe_intrude(timeout: float, alpha: float) -> dict:
             rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
             result = future.result()
             set_ok = bool(result and result.results and result.results[0].successful)
-            # Reached: a few seconds more to list the topics too (graph updates trickle in).
+            # Reached: a few seconds more to list the topics and the node too (graph
+            # updates trickle in; node names come later than the endpoints).
             give_up = min(give_up, time.monotonic() + 5.0)
-        if set_ok is not None and topics_seen:
+        if set_ok is not None and topics_seen and nodes_seen:
             break
     elapsed = time.monotonic() - start
     node.destroy_node()
