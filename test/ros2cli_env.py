@@ -506,10 +506,12 @@ def assert_stopped_cleanly(proc: Background, node_pids: Sequence[int], what: str
     assert not left, f'{what}: processes left in the group: {left}\n{output}'
 
 
-LATE_JOINER_SECONDS = 1.0
-"""A late joiner: ``ros2 topic echo --once`` answers within a second (after subscribing)."""
-ATTEMPTS = 3
-"""Tries of a 1 s echo: only a try that prints nothing is repeated (discovery under load)."""
+LATE_JOINER_SECONDS = 5.0
+"""A late joiner's wait [s] in ``ros2 topic echo --once --timeout``: matching the publisher
+can take ~2.6 s under load, so the tests that use it pause the publisher first and then
+only a latched (transient_local) message can arrive: the condition, not a latency."""
+ATTEMPTS = 2
+"""Tries of an echo: only a try that prints nothing is repeated (discovery under load)."""
 LOG_WARN = 30
 """rcl_interfaces/msg/Log level WARN."""
 

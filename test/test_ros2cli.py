@@ -7,8 +7,8 @@ of the README's ROS 2 section run literally; ``ros2 run`` of both nodes with the
 params file; ``ros2 node list/info``; ``ros2 topic list -t``, ``echo --once`` on every
 topic of ``rimless_ros/ros/topics.py`` and ``hz``; ``ros2 param describe/get/set/dump/load``
 including rejected values; ``ros2 service list/call`` of reset and pause; ``ros2 launch``
-with arguments.  Issue 11's user-facing behaviour (the class
-``TestIssue11``): a late joiner sees the present (``echo --once`` within 1 s: the
+with arguments.  The user-facing behaviour (the class ``TestIssue11``): a late
+joiner sees the present (``echo --once`` of a paused simulator gets the latched
 latest impact after a reset, the gains in a converged gait); /rosout tells the story
 (state and parameter changes, forming-condition warnings); integers for doubles;
 read-only ``start_paused``; ``describe`` names phi_min and phi_max; a terminal's Ctrl-C
@@ -570,7 +570,7 @@ class TestLateJoinersRosoutParameters:
 
     @pytest.mark.parametrize('gain', GAINS)
     def test_gain_echo_in_converged_gait(self, ros2_tools, gain):
-        """In a converged gait ``echo --once /rimless/analysis/<gain>`` answers in 1 s."""
+        """In a converged gait, paused, ``echo --once /rimless/analysis/<gain>`` gets the latch."""
         # Errors shrink by about the eigenvalue cos^2(alpha) per step (linearised map,
         # eq. 2.10 and Q-bar ~ cos alpha); from a start error below 1 (relative) they are
         # under the analyzer's noise floor after n steps; wait for 3 n (margin for the
@@ -583,8 +583,16 @@ class TestLateJoinersRosoutParameters:
             _set(ros2_tools, '/simulator', 'real_time_factor', '1.0')
         assert float(param_get(ros2_tools, '/simulator', 'real_time_factor')) == 1.0
         assert status(ros2_tools)['status'] == 'walking'
-        msg = echo_within(ros2_tools, topics.ANALYSIS_PREFIX + gain)
-        assert msg is not None, (f'{topics.ANALYSIS_PREFIX}{gain}: nothing within '
+        # Paused, nothing is published: only the latched estimate can reach the joiner.
+        try:
+            pause = ros2_tools.ros2('service', 'call', '/simulator/pause',
+                                    'std_srvs/srv/SetBool', '{data: true}')
+            assert "message='paused'" in pause.stdout, pause.describe()
+            msg = echo_within(ros2_tools, topics.ANALYSIS_PREFIX + gain)
+        finally:
+            ros2_tools.ros2('service', 'call', '/simulator/pause', 'std_srvs/srv/SetBool',
+                            '{data: false}')
+        assert msg is not None, (f'{topics.ANALYSIS_PREFIX}{gain}: nothing latched within '
                                  f'{LATE_JOINER_SECONDS:g} s in the converged gait')
         assert math.isfinite(msg['data'])
         if gain == 'r_bar':
