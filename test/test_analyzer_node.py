@@ -13,6 +13,7 @@ import math
 import os
 import signal
 import tempfile
+import time
 
 import pytest
 
@@ -407,6 +408,7 @@ FLOOD = 20_000
 
 def test_junk_flood_is_counted_and_every_real_impact_is_analysed(run):
     """A flood of foreign and malformed records: all counted; impacts 1..N all analysed."""
+    from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
     from std_srvs.srv import SetBool
     p, impacts, _ = run
@@ -417,12 +419,14 @@ def test_junk_flood_is_counted_and_every_real_impact_is_analysed(run):
         pub = t.node.create_publisher(JointState, topics.IMPACT_HISTORY.name,
                                       topics.IMPACT_HISTORY.qos())
         run_id = []  # the simulator's, from its first impact
-        real = [0]  # steps of the simulator's impacts
+        real = [(0, 0)]  # (step, source timestamp [ns, system clock]) of the simulator's
+        numbered = []  # whether rclpy gives the publisher gid (rclpy >= 9, Kilted)
 
-        def on_record(msg):
+        def on_record(msg, info):
             record = wire.parse_impact(msg)
             run_id[:] = run_id or [record.run_id]
-            real.append(record.impact.step)
+            real.append((record.impact.step, info['source_timestamp']))
+            numbered[:] = numbered or ['publisher_gid' in info]
         # The simulator's records from /rimless/impact (the same records, not flooded).
         t.wait_for_publishers(t.node.create_subscription(
             JointState, topics.IMPACT.name, on_record, topics.IMPACT.reader_qos()))
@@ -445,19 +449,35 @@ def test_junk_flood_is_counted_and_every_real_impact_is_analysed(run):
             except Exception:  # noqa: B902 (rclpy's RCLError has no public name)
                 pass
         assert sent > 0
-        n = max(real) + 3  # impacts published after the flood ended
-        t.spin_until(lambda: max(real) >= n, TIMEOUT, f'real impact {n}')
+        # Every junk record is in the analyzer's history (or lost) once the flooder's writer
+        # has all acknowledged; the simulator's later records come after them in that history.
+        assert pub.wait_for_all_acked(Duration(seconds=TIMEOUT)), 'the flood acknowledged'
+        acked = time.time_ns()
+        t.spin_until(lambda: real[-1][1] > acked, TIMEOUT, 'a real impact after the flood')
+        n = real[-1][0] + 2
+        t.spin_until(lambda: real[-1][0] >= n, TIMEOUT, f'real impact {n}')
         t.spin_until(lambda: {(run_id[0], k) for k in range(1, n + 1)} <= analysed, TIMEOUT * 3,
                      f'the analysis of real impacts 1..{n}')
-        # Junk is refused (malformed), held back or refused (foreign run), or reported lost
-        # by DDS (the flooder's own writer dropped it before it reached the analyzer).  Of
-        # the rest, DDS tells the reader nothing: the count is a lower bound.
-        keys = ('malformed_impact', 'foreign_run', 'impacts_held', 'impacts_lost')
+        # Junk is refused (malformed), held back or refused (foreign run), or dropped before
+        # delivery (the flooder's own KEEP_LAST writer, or the reader's history): the jumps
+        # of the flooder's sequence numbers, which include what DDS reports lost.  Without
+        # the publisher gid (Jazzy) no jump is counted; there only what DDS reports lost adds
+        # to the count, a lower bound (the reader's own history drops without a report).
+        keys = ('malformed_impact', 'foreign_run', 'impacts_held', 'impacts_dropped')
         counts = joint_state_counters(None, 'analyzer', t)
         counted = sum(int(counts[k]) for k in keys)
-        print(f'junk counted: {counted} of {sent} sent', {k: counts[k] for k in keys})
-        assert 0 < counted <= sent and int(counts['malformed_impact']) > 0, counts
+        print(f'junk counted: {counted} of {sent} sent',
+              {k: counts[k] for k in keys + ('impacts_lost', 'impacts_unchecked')})
+        assert int(counts['malformed_impact']) > 0, counts
         assert int(counts['foreign_run']) + int(counts['impacts_held']) > 0, counts
+        assert int(counts['run_impacts_dropped']) == 0, counts  # no real impact lost
+        if numbered[0]:
+            assert counted == sent and int(counts['impacts_unchecked']) == 0, counts
+            assert int(counts['impacts_lost']) <= int(counts['impacts_dropped']), counts
+        else:
+            assert int(counts['impacts_dropped']) == 0, counts
+            assert 0 < counted + int(counts['impacts_lost']) <= sent, counts
+            assert int(counts['impacts_unchecked']) >= counted, counts  # every one received
         assert sim.poll() is None and ana.poll() is None, sim.output() + ana.output()
         assert_clean_exit(ana, signal.SIGINT)
 

@@ -76,6 +76,29 @@ def test_run_filter_is_bounded():
     assert f.announce(3) == [] and f.foreign == state.MAX_HELD + 5
 
 
+def test_counters_report_the_dropped_impacts_and_the_run_loss():
+    """Drops of junk publishers are counted; those before an analysed record are run loss."""
+    from rimless_ros.analysis.sample_loss import GridLossDetector
+    from rimless_ros.ros.inputs import INPUT_KEYS
+    from rimless_ros.ros.joint_state_buffer import JointStateBuffer
+    counters = state.Counters()
+    gid = {'implementation_identifier': 'rmw_fastrtps_cpp', 'data': b'\x07' * 16}
+    steps = [counters.gaps.take({'publication_sequence_number': s, 'publisher_gid': gid})
+             for s in (1, 2, 6)]
+    assert steps == [0, 0, 3]
+    record = _records(7, 3)[2]
+    text = counters.on_run_drop(steps[-1], record)
+    assert text.startswith('3 impact records of the analysed run were dropped before step 3 of '
+                           'run 7') and 'real data loss' in text
+    counters.gaps.take({'publication_sequence_number': 9})  # no gid (Jazzy): not checked
+    values = dict(state.counter_values(counters, JointStateBuffer(), dict.fromkeys(INPUT_KEYS, 0),
+                                       GridLossDetector(), 0, state.RunFilter(), 100.0))
+    assert {k: values[k] for k in ('impacts_dropped', 'run_impacts_dropped',
+                                   'impact_publishers_forgotten', 'impacts_unchecked')} == {
+        'impacts_dropped': '3', 'run_impacts_dropped': '3', 'impact_publishers_forgotten': '0',
+        'impacts_unchecked': '1'}
+
+
 def test_summaries_json_is_strict_with_the_reason():
     rows = [{'segment': 0, 'theta_dot_minus_last': 1e300 * 1e300, 'q_bar_est': math.nan,
              'alpha': 0.5}]

@@ -21,7 +21,9 @@ cost every wait a Python step).  Samples go to a
 batch every :data:`FLUSH_PERIOD` s (wall time), at :data:`MAX_BATCH` samples, before every
 status and reset; an impact first takes the samples at t <= its time, so each sample is
 analysed with its own stance, as in the bag replay.  Impacts: per message, in order; those
-of a run no status announced are held back (:class:`.analyzer_state.RunFilter`).
+of a run no status announced are held back (:class:`.analyzer_state.RunFilter`); records
+dropped before delivery are counted from the sequence numbers
+(:class:`.sequence_gaps.SequenceGaps`).
 
 Parameters: :data:`rimless_ros.ros.parameters.ANALYZER_PARAMETERS`; ``use_sim_time``
 defaults to true (:data:`SIM_TIME_DEFAULT`).
@@ -202,13 +204,18 @@ class AnalyzerNode(Node):
         self.refused.add(exc)
         self.get_logger().warning(f'{exc} ({exc.key})', throttle_duration_sec=5.0)
 
-    def _on_impact(self, msg: JointState) -> None:
+    def _on_impact(self, msg: JointState, info: Dict[str, Any]) -> None:
+        # Two parameters: rclpy passes the message_info (sequence number, publisher gid).
+        dropped = self.counters.gaps.take(info)
         try:
             record = inputs.decode_impact(msg)
         except inputs.InputError as exc:
             self._refuse(exc)
             return
         if self.runs.admit(record):
+            if dropped:
+                self.get_logger().warning(self.counters.on_run_drop(dropped, record),
+                                          throttle_duration_sec=5.0)
             self._analyse(record)
 
     def _analyse(self, record: Any) -> None:
@@ -270,7 +277,8 @@ class AnalyzerNode(Node):
         array.status = [self.last_summary or DiagnosticStatus(
             level=DiagnosticStatus.WARN, name='rimless analyzer',
             message='no impact analysed yet', hardware_id='rimless_ros'), DiagnosticStatus(
-            level=DiagnosticStatus.WARN if loss.missing else DiagnosticStatus.OK,
+            level=DiagnosticStatus.WARN if loss.missing or self.counters.run_impacts_dropped
+            else DiagnosticStatus.OK,
             name='rimless analyzer joint states', hardware_id='rimless_ros',
             message=f'{self.counters.analysed} samples analysed',
             values=[KeyValue(key=k, value=v) for k, v in state.counter_values(

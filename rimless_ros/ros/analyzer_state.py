@@ -14,8 +14,9 @@ parameters, subscribes and publishes, and hands every decision to this module:
   announce are held back (bounded) and refused when another run is announced;
 * :func:`summary_values`, :func:`summary_text`: the per-impact summary;
   :func:`summaries_json`: the ``~/summary`` reply, strict JSON;
-* :class:`Counters` and :func:`counter_values`: the joint-state counters of
-  ``/diagnostics``.
+* :class:`Counters` and :func:`counter_values`: the joint-state and impact counters
+  of ``/diagnostics`` (impact records dropped before delivery:
+  :class:`rimless_ros.ros.sequence_gaps.SequenceGaps`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from rimless_ros.model.params import ParameterError
 from rimless_ros.output.reporting import dumps, json_ready, one_line
 from rimless_ros.ros import topics
 from rimless_ros.ros.parameters import ANALYZER_SPECS, check_value
+from rimless_ros.ros.sequence_gaps import SequenceGaps
 from rimless_ros.ros.wire import kv_text
 
 
@@ -274,11 +276,23 @@ class Counters:
     """Exceptions of callbacks (e.g. rclpy's /clock with sec < 0)."""
     impacts_lost: int = 0
     """Impact records a reliable writer dropped before the reader had them (DDS sample lost:
-    a flood that outran the reader)."""
+    a flood that outran the reader); some of those in ``gaps.dropped``."""
+    gaps: SequenceGaps = field(default_factory=SequenceGaps)
+    """Impact records publishers sent that never arrived (their sequence numbers jump)."""
+    run_impacts_dropped: int = 0
+    """Of ``gaps.dropped``: those revealed by a record that entered the analysis, i.e. records
+    of the analysed run (the simulator's) lost: real data loss (level WARN)."""
 
     def on_impacts_lost(self, info: Any) -> None:
         """Take rclpy's message-lost event (``info.total_count``) of the impact reader."""
         self.impacts_lost = int(info.total_count)
+
+    def on_run_drop(self, dropped: int, record: ImpactRecord) -> str:
+        """Count ``dropped`` records lost before the analysed ``record``; return the warning."""
+        self.run_impacts_dropped += dropped
+        return (f'{dropped} impact records of the analysed run were dropped before step '
+                f"{record.impact.step} of run {record.run_id} (the publisher's sequence "
+                f'numbers jump; {self.run_impacts_dropped} so far): real data loss')
 
 
 def counter_values(counters: Counters, buffer: Any, refused: Dict[str, int], loss:
@@ -291,7 +305,10 @@ def counter_values(counters: Counters, buffer: Any, refused: Dict[str, int], los
              ('buffered', len(buffer)), ('buffer_overflow', buffer.overflow),
              ('malformed', sum(refused.values())), *refused.items(),
              ('foreign_run', runs.foreign), ('impacts_held', len(runs.held)),
-             ('impacts_lost', counters.impacts_lost),
+             ('impacts_lost', counters.impacts_lost), ('impacts_dropped', counters.gaps.dropped),
+             ('run_impacts_dropped', counters.run_impacts_dropped),
+             ('impact_publishers_forgotten', counters.gaps.forgotten),
+             ('impacts_unchecked', counters.gaps.unchecked),
              ('samples_missing', loss.missing), ('sample_gaps', loss.gap_count),
              ('last_gap', last_gap), ('stances_incomplete', stances_incomplete),
              ('callback_errors', counters.callback_errors),
