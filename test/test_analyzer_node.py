@@ -482,6 +482,80 @@ def test_junk_flood_is_counted_and_every_real_impact_is_analysed(run):
         assert_clean_exit(ana, signal.SIGINT)
 
 
+RUN_BURST = 5000
+"""Records of the announced run sent while the analyzer is stopped (SIGSTOP)."""
+
+
+def test_records_of_the_analysed_run_dropped_before_delivery_are_real_loss(harness):
+    """
+    A writer of depth 1 sends 5000 records of the run while the analyzer is stopped.
+
+    The transport holds some (about 70 here) and the writer only its last one: the rest
+    never reach the analyzer.  On Kilted each record sent is analysed or counted in
+    ``run_impacts_dropped`` (all of ``impacts_dropped``), level WARN; on Jazzy (no
+    publisher gid) only ``impacts_lost`` counts them, a lower bound.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    p = WheelParams(ALPHA, PHI)
+    impacts = simulation.simulate(p, MODEL, RUN_BURST + 3).impacts
+    assert len(impacts) == RUN_BURST + 3
+    pub = harness.tn.node.create_publisher(JointState, topics.IMPACT_HISTORY.name, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    numbered = []  # whether rclpy gives the publisher gid (rclpy >= 9, Kilted)
+    harness.tn.node.create_subscription(JointState, topics.IMPACT_HISTORY.name,
+                                        lambda msg, info: numbered.append('publisher_gid' in info),
+                                        topics.IMPACT_HISTORY.reader_qos())
+
+    def send(batch):
+        for imp in batch:
+            pub.publish(wire.build_impact(ImpactRecord(
+                impact=imp, mass=p.mass, leg_length=p.leg_length, gravity=p.gravity,
+                model=MODEL, run_id=RUN_ID)))
+    with start_analyzer() as proc:
+        harness.wait_for_analyzer('analyzer')
+        harness.tn.spin_until(lambda: pub.get_subscription_count() >= 2, TIMEOUT, 'matched')
+        harness.publish_status(p)
+        send(impacts[:2])
+        harness.wait_summary_step(2)
+        os.kill(proc.pid, signal.SIGSTOP)
+        try:
+            send(impacts[2:-1])
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
+        assert pub.wait_for_all_acked(Duration(seconds=TIMEOUT)), 'the burst acknowledged'
+        send(impacts[-1:])  # after the burst in the analyzer's history
+        harness.wait_summary_step(RUN_BURST + 3)
+        analysed = set(harness.summary_steps())
+        counts = joint_state_counters(harness, 'analyzer')
+        print(f'{len(analysed)} of {RUN_BURST + 3} analysed',
+              {k: counts[k] for k in ('impacts_lost', 'impacts_dropped', 'run_impacts_dropped',
+                                      'impacts_unchecked')})
+        assert analysed <= set(range(1, RUN_BURST + 4)) and {1, 2, RUN_BURST + 3} <= analysed
+        missing = RUN_BURST + 3 - len(analysed)
+        assert missing > 0, 'nothing was dropped: the case is not tested'
+        if numbered[0]:
+            assert int(counts['run_impacts_dropped']) == missing, counts
+            assert int(counts['impacts_dropped']) == missing, counts
+            assert int(counts['impacts_lost']) <= missing, counts
+        else:
+            assert int(counts['run_impacts_dropped']) == 0, counts
+            assert int(counts['impacts_lost']) <= missing, counts
+        assert 'real data loss' in proc.output() or not numbered[0], proc.output()
+        levels = []
+        harness.tn.node.create_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS.name, lambda m: levels.extend(
+                st.level for st in m.status if st.name == 'rimless analyzer joint states'), 10)
+        harness.tn.spin_until(lambda: levels, TIMEOUT, 'the /diagnostics level')
+        warn = DiagnosticStatus.WARN if numbered[0] else DiagnosticStatus.OK
+        assert levels[-1] == warn, (levels, counts)  # no joint state missing: OK on Jazzy
+        assert proc.poll() is None, proc.output()
+        assert_clean_exit(proc, signal.SIGINT)
+
+
 def test_summary_stays_strict_json_after_huge_foreign_rates(harness, run):
     """Rates near 1e300 overflow K and the errors: ~/summary has null (with the reason), no NaN."""
     import dataclasses
