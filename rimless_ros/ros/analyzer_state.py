@@ -276,7 +276,8 @@ class Counters:
     """Exceptions of callbacks (e.g. rclpy's /clock with sec < 0)."""
     impacts_lost: int = 0
     """Impact records a reliable writer dropped before the reader had them (DDS sample lost:
-    a flood that outran the reader); some of those in ``gaps.dropped``."""
+    a flood that outran the reader); also in ``gaps.dropped`` once a later record of the same
+    publisher arrives."""
     gaps: SequenceGaps = field(default_factory=SequenceGaps)
     """Impact records publishers sent that never arrived (their sequence numbers jump)."""
     run_impacts_dropped: int = 0

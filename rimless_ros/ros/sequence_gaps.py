@@ -3,13 +3,13 @@ Count the samples a publisher sent that a reader never got, from the publication
 
 A reliable DDS writer with a KEEP_LAST history removes its oldest sample when the history
 is full, acknowledged or not; a reader that was behind (a flood, a full transport) then
-never gets it, and DDS tells the reader nothing about most of them (a GAP marks them
-irrelevant, not lost; the ``message_lost`` event counts only some).  The reader's own
-KEEP_LAST history drops its oldest unread sample the same way.  Every such sample leaves
-a jump in the sequence numbers the reader sees: rclpy hands a subscription callback of
-two parameters the ``message_info`` of each sample (``publication_sequence_number``,
-and, from rclpy 9 (Kilted) on, ``publisher_gid``), and one DDS writer numbers its
-samples 1, 2, 3, ... and delivers them in order.
+never gets it (Fast DDS reports these as ``message_lost`` once a heartbeat tells the
+reader).  The reader's own KEEP_LAST history drops its oldest unread sample the same way,
+and of that DDS tells the reader nothing.  Every such sample leaves a jump in the sequence
+numbers the reader sees: rclpy hands a subscription callback of two parameters the
+``message_info`` of each sample (``publication_sequence_number``, and ``publisher_gid`` in
+rclpy 9.1 of Kilted, not in rclpy 7.1 of Jazzy), and one writer of rmw_fastrtps_cpp
+numbers its samples 1, 2, 3, ... and delivers them in order.
 
 :class:`SequenceGaps` keeps the last number seen per publisher (keyed by its gid) and
 counts a jump of n > 1 as n - 1 samples dropped.  Rules:
@@ -22,7 +22,7 @@ counts a jump of n > 1 as n - 1 samples dropped.  Rules:
   neither from one writer) is no gap and leaves the last number as it is.
 * At most :data:`MAX_PUBLISHERS` publishers are tracked; the one seen least recently is
   forgotten (counted in ``forgotten``), and if it sends again it starts a new baseline.
-* Without a publisher gid (rclpy 7, Jazzy), or with a number that rmw marks unsupported,
+* Without a publisher gid (Jazzy), or with a number that rmw marks unsupported,
   the samples of different publishers cannot be told apart: none is counted (counted in
   ``unchecked``), so ``dropped`` is then a lower bound.
 * The samples after a publisher's last received one are never seen as a gap.
