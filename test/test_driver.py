@@ -181,6 +181,42 @@ def test_status_gate_passes_changes_at_once_and_throttles_step_updates():
     assert gate.release(1.04 * period + wait, acked=False) == resumed
 
 
+def test_status_gate_send_asks_for_the_acknowledgement_after_encoding():
+    """A reader matching while the status is encoded holds it; a silent one only for a while."""
+    wait = driver.STATUS_ACK_WAIT
+    gate, calls, sent = driver.StatusGate(), [], []
+    answers = iter([True, False, False, True, True])
+
+    def acked():
+        calls.append('acked')
+        return next(answers)
+
+    def encode(values):
+        calls.append('encode')
+        return values['run_id']
+
+    walking = {'status': 'walking', 'paused': False, 'run_id': 1, 'step': 0, 'time': 0.0}
+    assert gate.send(0.0, acked, encode, sent.append) is False  # nothing held: not even asked
+    assert gate.offer(walking, 0.0) == walking  # the first message
+    reset = dict(walking, run_id=2)
+    gate.hold(reset)
+    assert calls == []
+    # Acknowledged, then a reader matched during the encoding: held, not published.
+    assert gate.send(0.01, acked, encode, sent.append) is False
+    assert calls == ['acked', 'encode', 'acked'] and sent == [] and gate.pending
+    # Still unacknowledged: not even encoded again.
+    assert gate.send(0.02, acked, encode, sent.append) is False
+    assert calls[3:] == ['acked'] and gate.pending
+    # Acknowledged before and after the encoding: published, and held no more.
+    assert gate.send(0.03, acked, encode, sent.append) is True
+    assert calls[4:] == ['acked', 'encode', 'acked'] and sent == [2] and not gate.pending
+    # A reader that never acknowledges delays the next change by STATUS_ACK_WAIT, no more.
+    gate.hold(dict(walking, run_id=3))
+    never = lambda: False  # noqa: E731
+    assert gate.send(0.03 + 0.5 * wait, never, encode, sent.append) is False
+    assert gate.send(0.03 + wait, never, encode, sent.append) is True and sent == [2, 3]
+
+
 def test_apply_push_restarts_the_stance_and_refuses_bad_values():
     """A push acts at the run's sim time; NaN, text, lift-off and a finished run are refused."""
     sim, schedule, run, out = _setup()

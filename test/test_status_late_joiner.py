@@ -6,12 +6,16 @@ top of its ``sensor_data`` default: reliable, transient_local, keep_last 5, and
 prints "A message was lost!!!" on the subscription's message_lost event.  The
 latched depth-1 writer that replaced its sample while such a reader was still
 fetching it caused that event.  The simulator now replaces a status only once
-every reader has acknowledged it (or after ``driver.STATUS_ACK_WAIT`` s), a
-change of state or parameters then at once, plain step/time updates at most
-every ``driver.STATUS_PERIOD`` s of wall time.  The simulator runs as fast as it
+every reader has acknowledged it (or after ``driver.STATUS_ACK_WAIT`` s), asked
+once more after the message is serialized, right before the write (a reader
+that matched in between is seen then: ``driver.StatusGate.send``); a change of
+state or parameters then at once, plain step/time updates at most every
+``driver.STATUS_PERIOD`` s of wall time.  The simulator runs as fast as it
 can (real_time_factor 0: many impacts per wall second), and the burst goes on
 while the reader joins: the phi change takes effect at the next impact, a few
-milliseconds later (one more status change).
+milliseconds later (one more status change), so the joiner's match and that
+status come within a millisecond or so of each other: the race the second ask
+is for.
 """
 
 import pytest
@@ -25,12 +29,10 @@ TIMEOUT = 20.0
 TRIALS = 10
 ECHO_DEPTH = 5
 """keep_last depth of ``ros2 topic echo`` (its ``sensor_data`` default profile)."""
-MAX_LOST_JOINS = 2
-"""Joiners of the ten that may still see one lost message (see the assertion)."""
 
 
 def test_late_joiner_after_reset_and_burst_loses_no_status():
-    """Ten late joiners after a reset, a pause/resume and a phi change: (almost) no loss."""
+    """Ten late joiners after a reset, a pause/resume and a phi change: none loses a message."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -65,7 +67,4 @@ def test_late_joiner_after_reset_and_burst_loses_no_status():
             t.spin_until(lambda: len(got) >= 2, TIMEOUT, f'a status update (trial {trial})')
             t.node.destroy_subscription(sub)
         assert sim.poll() is None, sim.output()
-    # Without the acknowledgement rule 8 of 10 joiners lost one message; with it, 2 of
-    # 110 in the runs measured: a residual cause is not found (docs/ros.md), so at most
-    # MAX_LOST_JOINS of the ten (P(> 2) < 1 % at that rate; the old rule fails it).
-    assert len(lost) <= MAX_LOST_JOINS, f'message_lost events (trial, count): {lost}'
+    assert not lost, f'message_lost events (trial, count): {lost}'

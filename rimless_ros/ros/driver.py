@@ -17,7 +17,8 @@ test/test_driver.py without DDS):
 * :func:`max_steps_change`: what a new ``max_steps`` does to a run;
 * :func:`apply_push`: a ``~/push`` (delta theta_dot) on the stance in progress;
 * :class:`StatusGate`: which ``/rimless/status`` values go out (state changes at
-  once, plain step/time updates at most every :data:`STATUS_PERIOD` wall seconds).
+  once, plain step/time updates at most every :data:`STATUS_PERIOD` wall seconds,
+  none over a message a reader has not acknowledged: :data:`STATUS_ACK_WAIT`).
 
 Impact numbering: impact N is the N-th impact of the run (``Impact.step``,
 1-based).  A parameter change requested after impact N takes effect at impact
@@ -30,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple, TypeVar
 
 import numpy as np
 from rimless_ros.analysis.records import ImpactRecord
@@ -237,7 +238,11 @@ STATUS_ACK_WAIT = 1.0
 """Wall seconds [s] a status waits at most for every reader to acknowledge the previous one:
 a latched depth-1 writer that replaces a sample a reader has not acknowledged yet (a late
 joiner such as ``ros2 topic echo --once`` still fetching it) makes that reader report a lost
-message.  A reader that never acknowledges delays the status by this much, not forever."""
+message.  A reader that never acknowledges (a stopped process) cannot stall the status: while
+it stays matched (until DDS drops it when its participant's lease expires), each status goes
+out at most this long after the previous one, i.e. at least one status per second."""
+
+T = TypeVar('T')
 
 
 class StatusGate:
@@ -252,7 +257,8 @@ class StatusGate:
     sent are held until :meth:`release`: a held change keeps its own step and
     time (a reset's status tells where the new run starts) unless a newer
     change replaces it; a held plain update is replaced by the latest one.
-    Times are wall seconds [s].
+    Times are wall seconds [s].  :meth:`send` is the publishing path: it asks
+    for the acknowledgement last, right before the write (see there).
     """
 
     def __init__(self, period: float = STATUS_PERIOD, ack_wait: float = STATUS_ACK_WAIT) -> None:
@@ -272,23 +278,62 @@ class StatusGate:
         """Tell whether values are held."""
         return self._held is not None
 
-    def offer(self, values: Mapping[str, Any], now: float,
-              acked: bool = True) -> Optional[Dict[str, Any]]:
-        """Take the latest ``values``; return what to publish now (then sent), or None."""
+    def hold(self, values: Mapping[str, Any]) -> None:
+        """Take the latest ``values`` (held until :meth:`release` lets them out)."""
         key = self._key(values)
         held = self._held
         if held is None or key != self._key(held) or key == self._sent:
             self._held = dict(values)
+
+    def offer(self, values: Mapping[str, Any], now: float,
+              acked: bool = True) -> Optional[Dict[str, Any]]:
+        """Take the latest ``values``; return what to publish now (then sent), or None."""
+        self.hold(values)
         return self.release(now, acked)
+
+    def _may_replace(self, now: float, acked: bool) -> bool:
+        """Tell whether the last message may be replaced at ``now``: acknowledged, or too old."""
+        return acked or now - self._wall >= self.ack_wait
+
+    def due(self, now: float, acked: bool = True) -> Optional[Dict[str, Any]]:
+        """Return the held values if they may go out at ``now``, else None (nothing sent)."""
+        held = self._held
+        if held is None or not self._may_replace(now, acked):
+            return None
+        if self._key(held) == self._sent and now - self._wall < self.period:
+            return None
+        return held
 
     def release(self, now: float, acked: bool = True) -> Optional[Dict[str, Any]]:
         """Return the held values if they may go out at ``now`` (then sent), else None."""
-        held = self._held
-        if held is None:
-            return None
-        age = now - self._wall
-        key = self._key(held)
-        if not ((acked or age >= self.ack_wait) and (key != self._sent or age >= self.period)):
-            return None
-        self._held, self._sent, self._wall = None, key, now
+        held = self.due(now, acked)
+        if held is not None:
+            self._held, self._sent, self._wall = None, self._key(held), now
         return held
+
+    def send(self, now: float, acked: Callable[[], bool], encode: Callable[[Dict[str, Any]], T],
+             publish: Callable[[T], None]) -> bool:
+        """
+        Publish the held values through ``publish(encode(values))`` if they may go out now.
+
+        ``acked()`` (every reader has acknowledged the last message) is asked
+        before encoding and once more after it, as the last step before
+        ``publish``.  A reader that matches before that last ask is seen by it
+        (Fast DDS adds the reader under the writer's lock, together with the
+        heartbeat that announces the kept sample to it), so the values stay
+        held until that reader has the kept sample; a reader that matches
+        after the write gets the new sample only.  What is left is a match in
+        the microseconds between the last ask and the write (docs/ros.md).
+        Returns True if published.
+        """
+        if self._held is None:
+            return False
+        values = self.due(now, acked())
+        if values is None:
+            return False
+        data = encode(values)
+        if not self._may_replace(now, acked()):
+            return False  # a reader matched while encoding: held for it
+        publish(data)
+        self._held, self._sent, self._wall = None, self._key(values), now
+        return True

@@ -29,6 +29,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rimless_ros.analysis.records import ImpactRecord
 from rimless_ros.analysis.trial_stats import trial_terrain
 from rimless_ros.model.hybrid import HybridSimulator, Stance
@@ -182,7 +183,7 @@ class SimulatorNode(Node):
     def _tick(self) -> None:
         """Publish the samples and impacts due now (and a held status update)."""
         if self._status_gate.pending:
-            self._send_status(self._status_gate.release(time.monotonic(), self._status_acked()))
+            self._send_status()
         if not self._advancing():
             return
         due = self._schedule.target(time.monotonic(), self._run.sim_time,
@@ -255,17 +256,15 @@ class SimulatorNode(Node):
 
     def _publish_status(self) -> None:
         values = self._status_values()
-        self._send_status(self._status_gate.offer(values, time.monotonic(),
-                                                  self._status_acked()))
+        self._status_gate.hold(values)
+        self._send_status()
         self._log_state(values)
 
-    def _send_status(self, values: Optional[Dict[str, Any]]) -> None:
-        if values is not None:
-            self._pub_status.publish(wire.build_status(values))
-
-    def _status_acked(self) -> bool:
-        """Tell whether every reader has acknowledged the last status (no wait)."""
-        return self._pub_status.wait_for_all_acked(Duration(seconds=0))
+    def _send_status(self) -> None:
+        """Publish the held status if due, serialized before the last acknowledgement check."""
+        pub = self._pub_status
+        self._status_gate.send(time.monotonic(), lambda: pub.wait_for_all_acked(Duration()),
+                               lambda v: serialize_message(wire.build_status(v)), pub.publish)
 
     def _publish_diagnostics(self) -> None:
         msg = DiagnosticArray()
