@@ -16,15 +16,15 @@ simulator:
     burst_limit: 10                   # [messages] [1, 100000]
     max_steps: 0                      # [impacts] [0, 2**62]
     start_paused: false               # true | false; read-only
-    frame_id: ''                      # any string
+    frame_id: ''                      # any string; at most 256 characters
     terrain_sigma: 0.0                # [rad] [0, pi/2]; at most pi/2, the largest admissible |phi_i|
     terrain_seed: 0                   # [0, 2**62]
 analyzer:
   ros__parameters:
     use_sim_time: true                # the analyzer runs on the simulator's /clock
     rerun: 'off'                      # off | file | grpc (file: rerun_path, grpc: rerun_url); read-only
-    rerun_path: 'rimless_analysis.rrd' # non-empty path; read-only
-    rerun_url: 'rerun+http://127.0.0.1:9876/proxy' # rerun+http://127.0.0.1:PORT/proxy; read-only
+    rerun_path: 'rimless_analysis.rrd' # non-empty path; at most 4096 characters; read-only
+    rerun_url: 'rerun+http://127.0.0.1:9876/proxy' # rerun+http://127.0.0.1:PORT/proxy; at most 4096 characters; read-only
     noise_floor: 1.0e-09              # [0, 0.001]
     abs_noise_floor: 1.0e-12          # [rad/s] [1e-300, 1]
     energy_publish_rate: 100.0        # [Hz of wall time] [0, 1000]

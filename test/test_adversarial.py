@@ -576,29 +576,3 @@ def test_simulator_survives_refused_publishes():
     finally:
         node.destroy_node()
         context.try_shutdown()
-
-
-@pytest.mark.ros
-@pytest.mark.parametrize('service,type_code', [('set_parameters', 42),
-                                               ('set_parameters_atomically', 200)])
-def test_unknown_parameter_type_code_does_not_kill_the_simulator(service, type_code):
-    """A foreign client's request with an unknown ParameterValue type: the node goes on."""
-    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterValue
-    from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
-    srv_type = SetParameters if service == 'set_parameters' else SetParametersAtomically
-    with ros_helpers.start_node('rimless_simulator', {'start_paused': True}) as sim, \
-            ros_helpers.TestNode('foreign_client') as tn:
-        bad = tn.node.create_client(srv_type, f'/simulator/{service}')
-        tn.wait_for_service(bad)
-        request = srv_type.Request(parameters=[ParameterMsg(
-            name='alpha', value=ParameterValue(type=type_code, double_value=0.4))])
-        bad.call_async(request)  # rclpy's service raises on it: no answer is expected
-        get = tn.node.create_client(GetParameters, '/simulator/get_parameters')
-        # The node answers the next request, with alpha unchanged, and logged the failure.
-        answer = tn.call(get, GetParameters.Request(names=['alpha']))
-        assert answer.values[0].double_value == pytest.approx(math.pi / 6, rel=1e-15)
-        tn.spin_until(lambda: 'ignoring a request or message whose callback failed'
-                      in sim.stderr, ros_helpers.DISCOVERY_TIMEOUT, 'the warning on /rosout')
-        assert sim.poll() is None, sim.output()
-        rc = sim.stop(signal.SIGINT)
-        assert rc == 0 and 'Traceback' not in sim.stderr, sim.output()

@@ -137,7 +137,7 @@ class AnalyzerNode(Node):
                 values[spec.name] = self.declare_parameter(spec.name, spec.default, desc).value
             except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
                 raise StartupError(one_line(exc)) from None
-        error = state.startup_error(values['rerun'], values['rerun_path'])
+        error = state.startup_error(values['rerun'], values['rerun_path'], values['rerun_url'])
         if error:
             raise StartupError(error)
         return values

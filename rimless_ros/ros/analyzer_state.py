@@ -84,12 +84,13 @@ def settings_error(s: Settings) -> Optional[str]:
     return None
 
 
-def startup_error(rerun: str, rerun_path: str) -> Optional[str]:
-    """Return why the start-up Rerun parameters are refused, or None."""
-    try:
-        check_value(ANALYZER_SPECS['rerun'], rerun)
-    except ParameterError as exc:
-        return str(exc)
+def startup_error(rerun: str, rerun_path: str, rerun_url: str = '') -> Optional[str]:
+    """Return why the start-up Rerun parameters are refused (a choice, a length), or None."""
+    for name, value in (('rerun', rerun), ('rerun_path', rerun_path), ('rerun_url', rerun_url)):
+        try:
+            check_value(ANALYZER_SPECS[name], value)
+        except ParameterError as exc:
+            return str(exc)
     if rerun == 'file' and not rerun_path:
         return "rerun_path must be a non-empty path when rerun is 'file'"
     return None

@@ -53,9 +53,9 @@ def logged(node: Any) -> Callable[[Exception], None]:
     """
     Return an ``on_error`` for :func:`spin_guarded` that logs the failure (throttled).
 
-    For a node without counters of its own: e.g. a foreign client's malformed
-    parameter request (an unknown type code raises inside rclpy's parameter
-    service) is then one warning on /rosout instead of the end of the node.
+    For a node without counters of its own: a callback that still raises is
+    then one warning on /rosout instead of the end of the node.  (A malformed
+    parameter request no longer gets here: :mod:`.parameter_guard` answers it.)
     """
     def on_error(exc: Exception) -> None:
         node.get_logger().warning(f'ignoring a request or message whose callback failed: '

@@ -32,6 +32,10 @@ def ros_type(kind: str) -> int:
     return int(getattr(ParameterType, 'PARAMETER_' + KINDS[kind].ros))
 
 
+NAME_LENGTH = 256
+"""Length bound [characters] of a name-like string: a frame id, a choice (``model``, ``rerun``)."""
+
+
 def _number(value: float) -> str:
     return str(value) if isinstance(value, int) else f'{value:g}'
 
@@ -88,6 +92,9 @@ class ParamSpec:
     ``read_only`` defaults to ``takes_effect == 'start-up'`` (a value read once
     is declared read-only); ``default_text`` is how the docs write the default
     when its repr would not explain it (pi/6, a default computed at start-up).
+    ``max_length`` bounds a string [characters]: every string parameter has
+    one (:data:`NAME_LENGTH` for one with choices, by default), so that no
+    request can make a node keep, echo or publish an arbitrarily long value.
     """
 
     name: str
@@ -101,16 +108,36 @@ class ParamSpec:
     default_text: str = ''
     bounds: Optional[Bounds] = None
     choices: Tuple[str, ...] = ()
+    max_length: Optional[int] = None
 
     def __post_init__(self) -> None:
-        """Resolve the default read-only-ness (frozen: setattr)."""
+        """Resolve the default read-only-ness and length bound (frozen: setattr)."""
         if self.read_only is None:
             object.__setattr__(self, 'read_only', self.takes_effect == 'start-up')
+        if self.max_length is None and self.choices:
+            object.__setattr__(self, 'max_length', NAME_LENGTH)
+        if self.kind == 'string' and self.max_length is None:
+            raise ValueError(f'string parameter {self.name} needs a max_length')
+
+    def length_error(self, value: Any) -> Optional[str]:
+        """
+        Return why the string ``value`` is longer than ``max_length``, or None.
+
+        One line naming the parameter, the length and the bound (never the value).
+        """
+        if self.max_length is None or not isinstance(value, str) or len(
+                value) <= self.max_length:
+            return None
+        return (f'{self.name} must be a string of at most {self.max_length} characters, '
+                f'got one of {len(value)} characters')
 
     @property
     def constraints(self) -> str:
-        """Return the full rule in words: the bounds, then ``rule``."""
-        return '; '.join(t for t in (self.bounds.text() if self.bounds else '', self.rule) if t)
+        """Return the full rule in words: the bounds, then ``rule`` (and a string's length)."""
+        length = (f'at most {self.max_length} characters'
+                  if self.max_length is not None and not self.choices else '')
+        return '; '.join(t for t in (self.bounds.text() if self.bounds else '', self.rule,
+                                     length) if t)
 
     def range_phrase(self) -> str:
         """Return the valid values as they read after "NAME must be a TYPE ..."."""

@@ -50,7 +50,7 @@ from rimless_ros.analysis.step_analysis import ABS_FLOOR, REL_FLOOR
 from rimless_ros.model.hybrid import default_theta_dot0
 from rimless_ros.model.params import (MODELS, ParameterError, phi_limit, SCALE_RANGE,
                                       WheelParams)
-from rimless_ros.ros.param_spec import Bounds, KINDS, ParamSpec, ros_type
+from rimless_ros.ros.param_spec import Bounds, KINDS, NAME_LENGTH, ParamSpec, ros_type
 
 __all__ = ['Bounds', 'KINDS', 'ParamSpec', 'ros_type']  # re-exported: the nodes import them here
 
@@ -62,6 +62,10 @@ MAX_REAL_TIME_FACTOR = 1.0e6
 MAX_BURST_LIMIT = 100000
 MAX_INDEX = 2 ** 62
 """Upper bound of max_steps and terrain_seed (an int64 parameter with room to spare)."""
+MAX_NAME_LENGTH = NAME_LENGTH
+"""Longest frame id [characters] (a tf2 frame name is a short identifier)."""
+MAX_PATH_LENGTH = 4096
+"""Longest file path and URL [characters]: Linux's PATH_MAX."""
 
 
 SCALE = Bounds(*SCALE_RANGE, low_text='1e-100', high_text='1e100')
@@ -111,7 +115,7 @@ SIMULATOR_PARAMETERS: Tuple[ParamSpec, ...] = (
               'volatile /joint_states connect before a fast run', 'true | false',
               'start-up'),
     ParamSpec('frame_id', 'string', '', '', 'header.frame_id of /joint_states',
-              'any string', 'immediately'),
+              'any string', 'immediately', max_length=MAX_NAME_LENGTH),
     # Rough terrain (docs/metastability.md, ROS section): one slope per stance.
     ParamSpec('terrain_sigma', 'double', 0.0, 'rad',
               'rough terrain: each stance gets its own slope from N(phi, terrain_sigma^2) '
@@ -138,10 +142,11 @@ ANALYZER_PARAMETERS: Tuple[ParamSpec, ...] = (
               ' | '.join(RERUN_MODES) + ' (file: rerun_path, grpc: rerun_url)', 'start-up',
               choices=RERUN_MODES),
     ParamSpec('rerun_path', 'string', DEFAULT_RERUN_PATH, '',
-              '.rrd file written when rerun=file', 'non-empty path', 'start-up'),
+              '.rrd file written when rerun=file', 'non-empty path', 'start-up',
+              max_length=MAX_PATH_LENGTH),
     ParamSpec('rerun_url', 'string', DEFAULT_RERUN_URL, '',
               'Rerun gRPC URL used when rerun=grpc', 'rerun+http://127.0.0.1:PORT/proxy',
-              'start-up'),
+              'start-up', max_length=MAX_PATH_LENGTH),
     ParamSpec('noise_floor', 'double', REL_FLOOR, '-',
               'relative noise floor: an error is used only if |error| > '
               'max(abs_noise_floor, noise_floor * theta_dot_eq)', '', 'next impact',
@@ -222,7 +227,15 @@ class Settings:
 
 
 def check_value(spec: ParamSpec, value: Any) -> Any:
-    """Return ``value`` (a double as float) if of the spec's kind and bounds, else raise."""
+    """
+    Return ``value`` (a double as float) if of the spec's kind and bounds, else raise.
+
+    A string longer than the spec's ``max_length`` is refused first, with its
+    length (never the value) in the message.
+    """
+    too_long = spec.length_error(value)
+    if too_long is not None:
+        raise ParameterError(too_long)
     kind = KINDS[spec.kind]
     ok = isinstance(value, kind.python) and not (kind.python is int and isinstance(value, bool))
     if spec.kind == 'double' and isinstance(value, int) and not isinstance(value, bool):

@@ -27,6 +27,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rimless_ros.model.params import ParameterError
 from rimless_ros.ros import dds_profile
+from rimless_ros.ros.parameter_guard import guard_parameter_services
 
 
 def ignore_stop_signals() -> None:
@@ -109,6 +110,8 @@ def node_main(make_node: Callable[[], Node], args: Optional[Sequence[str]], prog
     line ``PROGRAM: error: ...`` on stderr and exit status 2; so is a DDS profile
     variable that names a file Fast DDS cannot load (checked before ``rclpy.init``
     creates the participant, :func:`rimless_ros.ros.dds_profile.exit_if_unloadable`).
+    The node's parameter services answer a malformed request with a reason
+    (:func:`rimless_ros.ros.parameter_guard.guard_parameter_services`).
     """
     dds_profile.exit_if_unloadable(program)
     rclpy.init(args=args)
@@ -121,6 +124,7 @@ def node_main(make_node: Callable[[], Node], args: Optional[Sequence[str]], prog
             # fail (Jazzy then prints an 'Exception ignored in Executor.__del__').
             executor = SingleThreadedExecutor()
             nodes.append(make_node())
+            guard_parameter_services(nodes[0])  # a malformed request is answered, not raised
             spin_node(nodes[0], executor)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
