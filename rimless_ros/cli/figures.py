@@ -6,7 +6,11 @@ data, :mod:`rimless_ros.figures.paper_figures`); ``--rrd`` the Rerun
 recording (:mod:`rimless_ros.rerun_views.paper_recording`), one tab per
 figure; at least one of them is required.  The modules are imported when
 the command runs; this module checks the options (one-line errors, exit
-status 2) and writes the outputs and the screenshots.
+status 2) and writes the outputs and the screenshots.  Every file is
+written complete or not at all: a full disk is exit status 1 with one line
+naming the file, which is then as it was before (or absent); a screenshot
+is taken into a temporary directory, checked (:func:`check_png`) and then
+copied into ``--png DIR`` through :func:`rimless_ros.output.files.replacing`.
 """
 
 from __future__ import annotations
@@ -14,8 +18,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
+import tempfile
 
-from rimless_ros.cli.args import finite_float, positive_int, UsageError
+from rimless_ros.cli.args import CommandError, finite_float, positive_int, UsageError
 from rimless_ros.model import theory
 from rimless_ros.model.params import WheelParams
 
@@ -39,6 +45,42 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help='screenshot size in points, WIDTHxHEIGHT (1600x1000)')
 
 
+PNG_END = b'\x00\x00\x00\x00IEND\xaeB`\x82'
+"""The last 12 bytes of every complete PNG file: the empty IEND chunk with its CRC."""
+
+
+def check_png(path: str) -> None:
+    """Raise OSError (naming ``path``) unless ``path`` is a PNG file that ends complete."""
+    with open(path, 'rb') as f:
+        head = f.read(8)
+        f.seek(0, os.SEEK_END)
+        f.seek(max(f.tell() - len(PNG_END), 0))
+        tail = f.read()
+    if head != b'\x89PNG\r\n\x1a\n' or tail != PNG_END:
+        raise OSError(None, 'the screenshot is not a complete PNG file', path)
+
+
+def paper_figures_run(args: argparse.Namespace) -> int:
+    """Write ``--out`` (:func:`rimless_ros.figures.paper_figures.run`); a failed write: exit 1."""
+    from rimless_ros.figures import paper_figures
+    from rimless_ros.figures.figure_units import write_failure
+    try:
+        return paper_figures.run(args)
+    except OSError as exc:
+        raise CommandError(write_failure(exc)) from None
+
+
+def write_screenshot(shot: str, png: str) -> None:
+    """Copy the checked screenshot ``shot`` to ``png``, complete or not at all (exit 1)."""
+    from rimless_ros.output.files import replacing
+    try:
+        check_png(shot)
+        with open(shot, 'rb') as src, replacing(png) as out:
+            shutil.copyfileobj(src, out)
+    except OSError as exc:
+        raise CommandError(f'cannot write {png!r}: {exc.strerror or exc}') from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``rimless figures``; bad input raises UsageError / ParameterError."""
     if args.out is None and args.rrd is None:
@@ -47,8 +89,7 @@ def run(args: argparse.Namespace) -> int:
     if args.rrd is None:
         if args.png is not None:
             raise UsageError('--png needs --rrd (it screenshots the Rerun recording)')
-        from rimless_ros.figures import paper_figures
-        return paper_figures.run(args)
+        return paper_figures_run(args)
     from rimless_ros.rerun_views.paper_recording import (check_unshare, FIGURES,
                                                          figures_blueprint, ScreenshotError,
                                                          write_recording)
@@ -87,8 +128,7 @@ def run(args: argparse.Namespace) -> int:
         except ScreenshotError as exc:
             raise UsageError(str(exc)) from None
     if args.out is not None:
-        from rimless_ros.figures import paper_figures
-        paper_figures.run(args)
+        paper_figures_run(args)
     try:
         write_recording(rrd, params, args.steps, args.grid)
     except (RecordingPathError, OSError) as exc:
@@ -104,10 +144,13 @@ def run(args: argparse.Namespace) -> int:
     # One screenshot per tab: the same recording with that tab's layout appended.
     for index, name in enumerate(FIGURES):
         png = os.path.join(args.png, f'{name}.png')
-        try:
-            screenshot_tab(rrd, figures_blueprint(FIGURES, active=index, params=params),
-                           'rimless_ros_figures', png, size)
-        except ScreenshotError as exc:
-            raise UsageError(str(exc)) from None
+        with tempfile.TemporaryDirectory(prefix='rimless-png-') as tmp:
+            shot = os.path.join(tmp, f'{name}.png')
+            try:
+                screenshot_tab(rrd, figures_blueprint(FIGURES, active=index, params=params),
+                               'rimless_ros_figures', shot, size)
+            except ScreenshotError as exc:
+                raise UsageError(str(exc)) from None
+            write_screenshot(shot, png)
         print(f'wrote {png}')
     return 0

@@ -4,13 +4,22 @@ Units and files of the figure data: ``{part: {column: array}}`` as CSV tables or
 A part whose columns are 1-D arrays of one length is written as a CSV
 table, any other part (grids) as ``.npz``.  :data:`UNITS` names the unit of
 every column (the CSV headers and the npz ``units`` entry come from it).
+
+Every file (data and images) is written through
+:func:`rimless_ros.output.files.replacing`: complete and ``fsync``-ed, or not at
+all (a full disk leaves the previous file, or none).  A failure is an OSError
+whose ``filename`` is the file (:func:`write_failure` spells it in one line).
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Optional, Sequence
+import contextlib
+from typing import Any, BinaryIO, Dict, Iterator, List, Optional, Sequence
 
 import numpy as np
+
+from rimless_ros.output import files
+from rimless_ros.output.reporting import one_line
 
 Data = Dict[str, Dict[str, np.ndarray]]
 """One figure's data: ``{part: {column: array}}``."""
@@ -57,6 +66,27 @@ def is_table(part: Dict[str, np.ndarray]) -> bool:
     return all(a.ndim == 1 for a in arrays) and len({a.size for a in arrays}) == 1
 
 
+@contextlib.contextmanager
+def complete_file(path: str) -> Iterator[BinaryIO]:
+    """
+    Yield a binary file that becomes ``path`` once complete (:func:`files.replacing`).
+
+    An OSError (a full disk, at a write or at the ``fsync``) is raised again
+    with ``filename`` = ``path``; ``path`` is then as it was before.
+    """
+    try:
+        with files.replacing(path) as fh:
+            yield fh
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or one_line(exc), path) from None
+
+
+def write_failure(exc: OSError) -> str:
+    """Return the one-line message of a failed figure write: ``cannot write 'FILE': why``."""
+    where = f' {exc.filename!r}' if exc.filename else ''
+    return f'cannot write{where}: {exc.strerror or one_line(exc)}'
+
+
 def write_data(out_dir: str, name: str, data: Data,
                units: Optional[Dict[str, str]] = None) -> list:
     """
@@ -72,26 +102,33 @@ def write_data(out_dir: str, name: str, data: Data,
         if is_table(columns):
             header = ', '.join(f'{c} [{unit(c, units)}]' for c in columns)
             table = np.column_stack([np.asarray(v, dtype=float) for v in columns.values()])
-            np.savetxt(stem + '.csv', table, delimiter=',', header=header, fmt='%.17g')
+            with complete_file(stem + '.csv') as fh:
+                np.savetxt(fh, table, delimiter=',', header=header, fmt='%.17g')
             paths.append(stem + '.csv')
         else:
             labels = np.array([f'{c} [{unit(c, units)}]' for c in columns])
-            np.savez_compressed(stem + '.npz', units=labels,
-                                **{c: np.asarray(v) for c, v in columns.items()})
+            with complete_file(stem + '.npz') as fh:
+                np.savez_compressed(fh, units=labels,
+                                    **{c: np.asarray(v) for c, v in columns.items()})
             paths.append(stem + '.npz')
     return paths
 
 
 def save_figure(plt: Any, fig: Any, out_dir: str, name: str, formats: Sequence[str],
                 dpi: int) -> List[str]:
-    """Save ``fig`` as ``<name>.<fmt>`` for every format (reproducible PDF/SVG), close it."""
+    """
+    Save ``fig`` as ``<name>.<fmt>`` for every format (reproducible PDF/SVG), close it.
+
+    Each file complete or not at all (:func:`complete_file`).
+    """
     import os
     files = []
     try:
         for fmt in formats:
             path = os.path.join(out_dir, f'{name}.{fmt}')
-            fig.savefig(path, dpi=dpi if fmt == 'png' else None,
-                        metadata={'Date': None} if fmt in ('pdf', 'svg') else None)
+            with complete_file(path) as fh:
+                fig.savefig(fh, format=fmt, dpi=dpi if fmt == 'png' else None,
+                            metadata={'Date': None} if fmt in ('pdf', 'svg') else None)
             files.append(path)
     finally:
         plt.close(fig)

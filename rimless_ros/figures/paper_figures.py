@@ -34,7 +34,7 @@ from rimless_ros.figures.figure_style import (label_contours, legend_below,
                                               MEASURED,
                                               MODEL_LABEL, PALETTE, pyplot, region_above,
                                               region_below, THEORY)
-from rimless_ros.figures.figure_units import save_figure
+from rimless_ros.figures.figure_units import save_figure, write_failure
 from rimless_ros.model.params import ParameterError
 
 FORMATS = ('pdf', 'svg', 'png')
@@ -441,7 +441,9 @@ def run(args: argparse.Namespace) -> int:
     Write the figures of ``args.out`` (nothing if None); return 0.
 
     Bad input raises ParameterError with a one-line message naming the value
-    (``rimless`` prints it and exits 2), before anything is written.
+    (``rimless`` prints it and exits 2), before anything is written.  A file
+    that cannot be written (a full disk) raises OSError naming it
+    (:func:`~rimless_ros.figures.figure_units.write_failure`; exit 1).
     """
     if args.out is None:
         return 0
@@ -453,12 +455,15 @@ def run(args: argparse.Namespace) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ParameterError(f'--out is not a directory: {args.out!r}')
     try:
-        write_figures(args.out, formats, progress=print)
-        if getattr(args, 'metastability', False):
-            from rimless_ros.figures import metastability_figures
-            metastability_figures.write_figures(args.out, formats, progress=print)
+        os.makedirs(args.out, exist_ok=True)
     except OSError as exc:
         raise ParameterError(f'--out {args.out!r}: {exc.strerror or exc}') from None
+    # A failed write (a full disk) is an OSError naming the file, for the caller to
+    # report (exit 1); the file is as it was before (figure_units.complete_file).
+    write_figures(args.out, formats, progress=print)
+    if getattr(args, 'metastability', False):
+        from rimless_ros.figures import metastability_figures
+        metastability_figures.write_figures(args.out, formats, progress=print)
     return 0
 
 
@@ -472,6 +477,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ParameterError as exc:
         print(f'rimless figures: error: {exc}', file=sys.stderr)
         return 2
+    except OSError as exc:
+        print(f'rimless figures: error: {write_failure(exc)}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':
