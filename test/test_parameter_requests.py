@@ -62,7 +62,8 @@ def test_every_string_parameter_has_a_length_bound_checked_first():
         assert spec.max_length is not None
         if spec.choices:  # a name's bound; below it a wrong choice gets the choices
             assert spec.max_length == p.MAX_NAME_LENGTH
-            with pytest.raises(ParameterError, match="must be one of .*, got 'x+'$"):
+            cut = r"must be one of .*, got 'x+\.\.\.x+' \(256 characters\)$"
+            with pytest.raises(ParameterError, match=cut):
                 p.check_value(spec, 'x' * spec.max_length)
         else:
             p.check_value(spec, 'x' * spec.max_length)  # at the bound: accepted
@@ -95,6 +96,18 @@ def test_simulator_validation_refuses_a_long_frame_id_and_start_up_a_long_path()
         f'{len(too_long)} characters')
     assert 'rerun_url must be' in state.startup_error('grpc', 'x.rrd', too_long)
     assert state.startup_error('off', 'x.rrd', p.DEFAULT_RERUN_URL) is None
+
+
+def test_a_huge_value_of_the_wrong_type_is_quoted_short():
+    import array
+    from rimless_ros.ros import parameters as p
+    reason = p.type_error_reason('alpha', 'double', 'string', 'f' * HUGE_LENGTH)
+    assert reason.startswith("alpha must be a double in (0, pi/2) rad, got the string 'fff")
+    assert reason.endswith(f"fff' ({HUGE_LENGTH} characters)") and len(reason) < 200
+    reason = p.type_error_reason('alpha', 'double', 'double_array',
+                                 array.array('d', [0.5] * 10 ** 6))
+    assert reason.endswith('0.5, ...]) (1000000 items)') and len(reason) < 200
+    assert p.type_error_reason('alpha', 'double', 'string', 'abc').endswith("string 'abc'")
 
 
 @pytest.mark.ros
@@ -220,6 +233,9 @@ def test_a_16_mib_string_is_refused_and_the_nodes_stay_small():
         assert result.reason == (f'frame_id must be a string of at most 256 characters, '
                                  f'got one of {HUGE_LENGTH} characters')
         assert ros_helpers.get_parameters(tn, 'simulator', ['frame_id'])['frame_id'] == ''
+        result = ros_helpers.set_parameters(tn, 'simulator', {'alpha': huge})[0]
+        assert not result.successful and len(result.reason) < 200, result.reason[:300]
+        assert result.reason.endswith(f' ({HUGE_LENGTH} characters)'), result.reason
         result = ros_helpers.set_parameters(tn, 'analyzer', {'rerun_path': huge})[0]
         assert not result.successful and 'read-only' in result.reason, result.reason
         assert ros_helpers.get_parameters(tn, 'analyzer', ['rerun_path'])['rerun_path'] \

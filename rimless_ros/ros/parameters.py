@@ -43,6 +43,7 @@ import argparse
 from dataclasses import dataclass
 import math
 import re
+import reprlib
 import sys
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
@@ -175,6 +176,22 @@ WHEEL_FIELDS = ('alpha', 'phi', 'mass', 'leg_length', 'gravity')
 TERRAIN_FIELDS = ('terrain_sigma', 'terrain_seed')
 
 
+_SHOWN = reprlib.Repr()
+_SHOWN.maxstring = _SHOWN.maxother = 80  # a refused value is quoted, not echoed in full
+_SHOWN.maxlist = _SHOWN.maxarray = 8
+
+
+def shown(value: Any) -> str:
+    """Return ``repr(value)`` shortened to about 80 characters, with the length if cut."""
+    text = _SHOWN.repr(value)
+    if isinstance(value, str) and len(value) > _SHOWN.maxstring:
+        text += f' ({len(value)} characters)'
+    elif not isinstance(value, str) and hasattr(value, '__len__') and len(
+            value) > _SHOWN.maxlist:
+        text += f' ({len(value)} items)'
+    return text
+
+
 def describe_range(name: str, values: Mapping[str, Any]) -> str:
     """Return the valid range of parameter ``name`` as a phrase (given the other values)."""
     if name == 'phi':
@@ -247,7 +264,7 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if not ok:
         what = '' if spec.choices and spec.bounds is None else f'{kind.article} '
         raise ParameterError(f'{spec.name} must be {what}{spec.range_phrase()}, '
-                             f'got {value!r}')
+                             f'got {shown(value)}')
     return value
 
 
@@ -286,7 +303,7 @@ def type_error_reason(name: str, expected: str, got: str, value: Any = None) -> 
     and, for a double given to an integer parameter, what to write instead.
     """
     rule = f' {describe_range(name, {})}' if name in SPECS else ''
-    given = f'the {got} {value!r}' if value is not None else f'a {got}'
+    given = f'the {got} {shown(value)}' if value is not None else f'a {got}'
     hint = ''
     if expected == 'integer' and isinstance(value, float) and math.isfinite(value):
         hint = f'; write {math.floor(value)} or {math.ceil(value)}'
