@@ -80,9 +80,11 @@ help:
 
 # System packages from Debian (not on PyPI): Rerun's headless viewer, used for
 # screenshots (`rimless figures --png`, the screenshot smoke test), needs a
-# Vulkan driver; Mesa's software one (lavapipe) works without a GPU.  Installed
-# when missing and running as root with apt-get (CI); otherwise a note.
-SYSTEM_PACKAGES := mesa-vulkan-drivers
+# Vulkan driver; Mesa's software one (lavapipe) works without a GPU.  The
+# network-namespace test of the DDS profile (test/test_profile_netns.py) needs
+# ip (iproute2) and strace.  Installed when missing and running as root with
+# apt-get (CI); otherwise a note (and those tests skip with the reason).
+SYSTEM_PACKAGES := mesa-vulkan-drivers iproute2 strace
 
 sysdeps:
 	@missing=""; for p in $(SYSTEM_PACKAGES); do \
@@ -92,7 +94,7 @@ sysdeps:
 	    echo "installing system packages:$$missing"; \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	  else \
-	    echo "note: missing system packages:$$missing (headless Rerun screenshots);" \
+	    echo "note: missing system packages:$$missing (headless Rerun screenshots, the netns test);" \
 	         "install them with: sudo apt-get install$$missing" >&2; \
 	  fi; \
 	fi

@@ -17,9 +17,9 @@ Usage: ``.venv/bin/python bench/run.py [--only NAME ...] [--out DIR] [--no-docs]
 (``--no-docs``: leave the documents alone; ``--docs-only``: update them from the
 existing result files without running anything; NAME: a script name without
 ``bench_`` and ``.py``, e.g. ``core``).  The ROS scripts need ``ROS_DOMAIN_ID``
-(``make bench`` picks one) and ``AMENT_PREFIX_PATH``; the soak runs 10
-minutes.  Exit status: 0, or 1 if a script failed (its output is kept, with
-the exit status in the header).
+(``make bench`` picks one) and ``AMENT_PREFIX_PATH``; the soak runs 30
+minutes (its slope after a 5-minute warm-up).  Exit status: 0, or 1 if a script
+failed (its output is kept, with the exit status in the header).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ SCRIPTS: Dict[str, List[str]] = {
     'discovery': [],
     'first_impact': ['--runs', '10'],
     'ros': ['--runs', '3'],
-    'soak': ['--minutes', '10'],
+    'soak': ['--minutes', '30', '--warmup', '300', '--every', '15'],
 }
 """Every benchmark script (``bench/bench_<name>.py``) and the arguments of the published run."""
 
