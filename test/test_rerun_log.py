@@ -703,3 +703,58 @@ def test_ten_trials_on_one_forward_timeline(tmp_path, clock):
     assert all(np.min(np.abs(resets - t)) < 1e-9 for t in shared)
     hub, foot = positions(hub_col.values), positions(foot_col.values)
     np.testing.assert_allclose(np.hypot(*(hub - foot).T), 1.0, rtol=1e-6)
+
+
+def test_late_samples_of_a_run_keep_their_time_and_trial(tmp_path):
+    # The clock runs on across the resets, and the analyzer gets each reset's
+    # status and the new run's first impact before the last HELD samples of the
+    # run before (three topics, no order between them): every sample keeps its
+    # own sim time and the trial of its run.
+    held = 20
+    path = str(tmp_path / 'late.rrd')
+    logger = RerunLogger('file', path, batch_size=8192)
+    pipe = AnalysisPipeline(sink=logger)
+    start, late = 0.0, []
+    raw_t, raw_trial = [], []
+    for k in range(3):
+        result = _trial_result(k)
+        p = result.params
+        pipe.on_status({'status': 'walking', 'reason': 'reset', 'alpha': repr(p.alpha),
+                        'phi': repr(p.phi), 'mass': repr(p.mass),
+                        'leg_length': repr(p.leg_length), 'gravity': repr(p.gravity),
+                        'model': result.model, 'run_id': str(200 + k), 'step': '0',
+                        'time': repr(start)})
+        records = [ImpactRecord(dataclasses.replace(i, time=i.time + start), p.mass,
+                                p.leg_length, p.gravity, result.model, 200 + k)
+                   for i in result.impacts]
+        pipe.on_impact(records[0])
+        for sample in late:  # the run before's last samples, after this run's start
+            pipe.on_joint_state(*sample)
+        samples = result.sample(RATE, t_max=result.impacts[-1].time)
+        wheel = samples['theta'] + np.array(
+            [result.stances[j].wheel_offset for j in samples['stance']])
+        rows = [(float(t + start), float(th), float(w), float(v)) for t, th, w, v in zip(
+            samples['time'], samples['theta'], wheel, samples['theta_dot'])]
+        # Samples strictly after the reset time (the grid instant of the reset is the
+        # run before's, as the simulator publishes it).
+        rows = [r for r in rows if k == 0 or r[0] > start]
+        for record in records[1:]:
+            pipe.on_impact(record)
+        for sample in rows[:-held]:
+            pipe.on_joint_state(*sample)
+        late = rows[-held:]
+        raw_t += [r[0] for r in rows]
+        raw_trial += [k] * len(rows)
+        # The next reset: at the sim time the run got to (its last impact or sample).
+        start = max(rows[-1][0], records[-1].impact.time)
+    for sample in late:
+        pipe.on_joint_state(*sample)
+    pipe.close()
+    rrd = read_rrd(path)
+    t, _ = rrd.scalars('/plots/angle/theta')
+    trial, _ = rrd.scalars('/plots/angle/theta', timeline='trial')
+    # sim_time is a duration in whole nanoseconds.
+    order = np.argsort(raw_t, kind='stable')
+    np.testing.assert_allclose(np.sort(t), np.asarray(raw_t)[order], rtol=0.0, atol=1e-9)
+    logged = np.argsort(t, kind='stable')
+    np.testing.assert_array_equal(trial[logged].astype(int), np.asarray(raw_trial)[order])

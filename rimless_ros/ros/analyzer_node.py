@@ -100,7 +100,8 @@ class AnalyzerNode(Node):
             DiagnosticStatus, topics.ANALYSIS_SUMMARY.name, topics.ANALYSIS_SUMMARY.qos())
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                               topics.DIAGNOSTICS.qos())
-        self.trials = TrialReporter(self, lambda: self.pipeline.sink)  # rough terrain
+        self.trials = TrialReporter(self, lambda: self.pipeline.sink,  # rough terrain
+                                    lambda: self.buffer.last_time)
         for spec, msg_type, callback, depth, lost in (
                 (topics.JOINT_STATES, JointState, self._on_joint_state, JOINT_STATE_DEPTH, None),
                 (topics.IMPACT_HISTORY, JointState, self._on_impact, IMPACT_DEPTH,

@@ -24,12 +24,23 @@ latched status or an impact), so the resume (:meth:`DemoDriver.resume`) waits fo
    latched status at once, before the first sample is flushed.
 
 The first joint-state sample the analyzer logs is then the one at t = 0.
+
+Rough terrain (:class:`TerrainDriver`): ``/joint_states``, ``/rimless/status``
+and the impacts are three topics, so under load the analyzer reads a
+reset's status while the samples before it still wait in its queue.  After
+each fall the driver pauses the simulator at sim time t_p, waits until the
+analyzer has received the last sample the simulator published, the one at
+the last grid instant <= t_p (``sample_time`` on ``/rimless/trials``), then
+resets (the new run starts paused at t_p), waits until the analyzer has read
+the new run's status and resumes: every trial reaches the recording whole,
+from its first sample after the reset to its last.
 Failures raise :class:`DriverError` (one line; the CLI reports it).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import time
@@ -47,6 +58,8 @@ STALL_TIMEOUT = 30.0
 """Seconds without a new impact after which the demo gives up."""
 LAST_IMPACTS_TIMEOUT = 5.0
 """Seconds to wait for the analyzer to receive the impacts of the last trial."""
+CATCH_UP_TIMEOUT = 60.0
+"""Seconds to wait for the analyzer to receive the samples of a trial (a loaded machine)."""
 ANSWER_TIMEOUT = 60.0
 """Seconds to wait for the analyzer's record after the last fall (chain solve included)."""
 
@@ -150,6 +163,7 @@ class DemoDriver:
         self.run_id: Optional[int] = None
         self.last_summary: Dict[str, str] = {}
         self.status: Dict[str, str] = {}
+        self.statuses = 0  # /rimless/status messages received
         self.last_impact_wall = time.monotonic()
         self.bad_impacts = 0  # malformed /rimless/impact messages (ignored)
         # The lossless stream (/rimless/impact itself is the latched latest, depth 1).
@@ -187,6 +201,7 @@ class DemoDriver:
     def _on_status(self, msg: Any) -> None:
         from rimless_ros.ros import wire
         self.status = wire.parse_status(msg)
+        self.statuses += 1
 
     def terminal(self) -> bool:
         """Tell whether the simulator reported at_rest or flight for this run."""
@@ -343,6 +358,41 @@ class TerrainDriver(DemoDriver):
                             f'{t.get("mfpt_chain", "-")[:8]}', refresh=False)
         bar.update(min(self._completed(), self.args.trials) - bar.n)
 
+    def _sample_time(self) -> float:
+        try:
+            return float(self.trials.get('sample_time') or '-inf')
+        except ValueError:
+            return -math.inf
+
+    def _pause_and_catch_up(self) -> None:
+        """
+        Pause the simulator; wait until the analyzer has its last published sample.
+
+        The simulator publishes the grid instants k / publish_rate <= t_p, the
+        sim time of the paused status (module doc).
+        """
+        from rimless_ros.ros.parameters import SIMULATOR_PARAMETERS
+        rate = next(s.default for s in SIMULATOR_PARAMETERS if s.name == 'publish_rate')
+        before = self.statuses
+        self.call(self.pause, self.setbool_type.Request(data=True), '/simulator/pause')
+        self.spin_until(lambda: self.statuses > before and self.status.get('paused') == 'True',
+                        DISCOVERY_TIMEOUT, 'the paused status')
+        t_pause = float(self.status.get('time') or 0.0)
+        last = math.floor(t_pause * rate + 1e-6) / rate  # the last grid instant <= t_pause
+        self.spin_until(lambda: self._sample_time() >= last - 1e-6, CATCH_UP_TIMEOUT,
+                        f"the analyzer's joint states up to t = {last:g} s")
+
+    def _next_trial(self) -> None:
+        """Reset (paused), wait until the analyzer read the new run's status, resume."""
+        old = self.status.get('run_id')
+        self.call(self.reset, self.trigger_type.Request(), '/simulator/reset')
+        self.spin_until(lambda: self.status.get('run_id') not in (None, old), DISCOVERY_TIMEOUT,
+                        "the new run's status")
+        new = self.status.get('run_id')
+        self.spin_until(lambda: self.trials.get('run_id') == new, DISCOVERY_TIMEOUT,
+                        "the analyzer's view of the new run")
+        self.call(self.pause, self.setbool_type.Request(data=False), '/simulator/pause')
+
     def run(self) -> Tuple[Any, Dict[str, str]]:
         """Run --trials trials; return the analyzer's latched trials record and {}."""
         self.resume()
@@ -355,10 +405,11 @@ class TerrainDriver(DemoDriver):
                     raise DriverError(f'no progress on {topics.TRIALS.name} for '
                                       f'{STALL_TIMEOUT:g} s after {seen} trials')
                 self._progress(bar)
+                # The trial whole in the analyzer before the next one begins.
+                self._pause_and_catch_up()
                 if self._completed() < self.args.trials:
                     # The next trial: new run_id, fresh slopes.
-                    self.call(self.reset, self.trigger_type.Request(), '/simulator/reset')
-            self.call(self.pause, self.setbool_type.Request(data=True), '/simulator/pause')
+                    self._next_trial()
             self.spin_until(lambda: bool(self.trials.get('mfpt_chain')
                                          or self.trials.get('chain_error')),
                             ANSWER_TIMEOUT, "the chain's prediction on /rimless/trials")

@@ -13,6 +13,7 @@ sim time for later (an impact first takes the samples of the stance it ends).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, List, Optional, Tuple
 
 import numpy as np
@@ -52,6 +53,9 @@ class JointStateBuffer:
 
     At most :data:`MAX_BUFFERED` of them: a sample that arrives when the buffer
     is full is dropped and counted in ``overflow``.
+    ``last_time`` is the stamp [s] of the latest sample appended (-inf before
+    the first): every sample up to it reaches the analysis (the buffer is
+    analysed before every impact and status, and at shutdown).
     Counters: ``received`` (well-formed layout, appended) and ``malformed``
     (dropped by :meth:`take` for a non-finite t, theta or theta_dot, or an
     infinite wheel rotation: :func:`rimless_ros.ros.inputs.sample_is_finite`).
@@ -66,6 +70,7 @@ class JointStateBuffer:
         self.malformed = 0
         self.layout = 0
         self.overflow = 0
+        self.last_time = -math.inf
         self._clear()
 
     def __len__(self) -> int:
@@ -92,6 +97,7 @@ class JointStateBuffer:
         self._theta.append(sample[1])
         self._wheel.append(sample[2])
         self._theta_dot.append(sample[3])
+        self.last_time = sample[0]
         self.received += 1
 
     def take(self, until: Optional[float] = None) -> Optional[JointStateBatch]:

@@ -15,7 +15,10 @@ Glue between the analyzer node and :mod:`rimless_ros.analysis.trial_stats`
   by mode, ``last_fall``, the online MFPT with its 95 % interval and the
   chain's prediction (``mfpt_chain`` from the gait of phi_bar,
   ``mfpt_chain_start`` from the trials' actual start rate theta_dot0,
-  ``mfpt_lambda2``, the QSD band of q = K^-/(m g l)).
+  ``mfpt_lambda2``, the QSD band of q = K^-/(m g l)) and ``sample_time``,
+  the stamp [s] of the latest ``/joint_states`` sample received (republished
+  when it moves, at most every 0.25 s: ``rimless demo`` waits for it before
+  a reset, so that the recording holds every sample of the trial).
 
 The chain is solved once per (alpha, phi_bar, sigma, model, theta_dot0 /
 omega) in a worker thread (0.1-1 s for 1000 cells), never in a callback;
@@ -39,7 +42,7 @@ TRIAL_KEYS = (
     'falls_lift_off', 'last_fall', 'mfpt_online', 'mfpt_ci_lo', 'mfpt_ci_hi', 'mfpt_chain',
     'mfpt_chain_start', 'mfpt_chain_error', 'mfpt_lambda2', 'chain_no_apex', 'chain_lift_off',
     'q_eq', 'qsd_q05', 'qsd_q95', 'alpha', 'phi_bar', 'sigma', 'model',
-    'theta_dot0', 'run_id', 'chain_error')
+    'theta_dot0', 'run_id', 'chain_error', 'sample_time')
 """KeyValue keys of ``/rimless/trials`` (empty value = not known yet)."""
 
 SETTLE_AFTER = 2.0
@@ -64,12 +67,19 @@ def _float(values: Dict[str, str], key: str) -> Optional[float]:
 class TrialReporter:
     """Feed impacts and status into :class:`TrialStats`; publish slope and trial records."""
 
-    def __init__(self, node: Any, sink: Optional[Callable[[], Any]] = None) -> None:
-        """Create the publishers on ``node``; ``sink()`` returns the Rerun logger or None."""
+    def __init__(self, node: Any, sink: Optional[Callable[[], Any]] = None,
+                 sample_time: Optional[Callable[[], float]] = None) -> None:
+        """
+        Create the publishers on ``node``; ``sink()`` returns the Rerun logger or None.
+
+        ``sample_time()``: the stamp [s] of the latest joint-state sample received.
+        """
         from diagnostic_msgs.msg import DiagnosticStatus
         from std_msgs.msg import Float64
         self._node = node
         self._sink = sink or (lambda: None)
+        self._sample_time = sample_time or (lambda: -math.inf)
+        self._published_sample_time = -math.inf
         self._view: Any = None
         self._float, self._diag = Float64, DiagnosticStatus
         self._slope_pub = node.create_publisher(Float64, topics.TERRAIN_SLOPE.name,
@@ -165,7 +175,8 @@ class TrialReporter:
             if trial is not None:
                 self._on_fall(trial)
                 self.publish()
-        if self._law and not self._published_chain and self.prediction():
+        if self._law and ((not self._published_chain and self.prediction())
+                          or self._sample_time() != self._published_sample_time):
             self.publish()
 
     # -- chain ----------------------------------------------------------------
@@ -226,6 +237,8 @@ class TrialReporter:
         out.update(self.prediction())
         out.update(self._law)
         out['run_id'] = self._run_id
+        t = self._sample_time()
+        out['sample_time'] = t if math.isfinite(t) else None
         return out
 
     def publish(self) -> None:
@@ -233,6 +246,7 @@ class TrialReporter:
         from diagnostic_msgs.msg import KeyValue
         values = self.values()
         self._published_chain = bool(values.get('mfpt_chain') or values.get('chain_error'))
+        self._published_sample_time = self._sample_time()
         msg = self._diag()
         msg.name = 'rimless trials'
         msg.hardware_id = 'rimless_ros'
