@@ -8,7 +8,7 @@ shown under each tab (:mod:`rimless_ros.rerun_views.paper_layout`).
 from __future__ import annotations
 
 import math
-import textwrap
+import re
 
 from rimless_ros.model.params import WheelParams
 
@@ -49,11 +49,11 @@ CAPTIONS = {
             'two differ by less than a line width): E(x) (eq. 3.03) is flat in every stance '
             'of the linearized gait and drops at its impacts; the nonlinear gait conserves '
             'K + m g l cos(theta) instead.',
-    'fig5': 'Top: log10 of the errors of each model against the half step (`half_step` '
-            'timeline: 2 i for theta_dot^-_i, dark; 2 i + 1 for theta_dot^+_i, light, i.e. at '
-            'i + 1/2). Bottom: the claim, the error ratio of each phase (stance Delta '
-            'theta_dot^-_{i+1} / Delta theta_dot^+_i, collision Delta theta_dot^+_i / Delta '
-            'theta_dot^-_i) against cos(alpha) (eqs. 2.13, 4.12).',
+    'fig5': 'Top: log10 of the errors of each model per half step (timeline `half_step`: '
+            '2 i for theta_dot^-_i, dark; 2 i + 1 for theta_dot^+_i, light, i.e. at i + 1/2). '
+            'Bottom: the claim, the error ratio of each phase against cos(alpha) (eqs. 2.13, '
+            '4.12): stance Delta theta_dot^-_{i+1} / Delta theta_dot^+_i, collision Delta '
+            'theta_dot^+_i / Delta theta_dot^-_i.',
     'fig6': 'T* = atanh(F(alpha, phi)) / omega (eqs. 6.01-6.02) over phi_min + 1e-4 <= phi '
             '< 1, 0 < alpha < pi/2. 3D view: x = alpha [rad], y = phi [rad], z = T* [s] '
             '(drawn x 0.35), coloured by T* (viridis, 0 to 2 s); red: T*(alpha, phi_min '
@@ -66,8 +66,23 @@ CAPTIONS = {
 }
 """Caption text of each tab."""
 
-WRAP = 125
-"""Caption line length [characters]: the text view does not wrap long lines."""
+CODE_SPAN = re.compile(r'(`[^`]*`)')
+"""A markdown code span: shown verbatim, so nothing in it is escaped."""
+
+
+def md(text: str) -> str:
+    """
+    Return ``text`` as one markdown paragraph that renders it literally.
+
+    ``*`` and ``_`` outside code spans are escaped (T* and theta_dot^-_i are
+    no emphasis); inside a code span a backslash would show.  The text view
+    wraps the paragraph to its width; a text that starts with '+' or '-' is
+    no list item.
+    """
+    parts = CODE_SPAN.split(text)
+    out = ''.join(part if k % 2 else part.replace('*', '\\*').replace('_', '\\_')
+                  for k, part in enumerate(parts))
+    return '\\' + out if out[:1] in '+-' else out
 
 
 def caption(key: str, params: WheelParams, steps: int) -> str:
@@ -75,12 +90,6 @@ def caption(key: str, params: WheelParams, steps: int) -> str:
     head = (f'alpha = {params.alpha:.4f} rad (pi/{math.pi / params.alpha:.3g}; the paper '
             f'gives no alpha), phi = {params.phi:.3g} rad, m = {params.mass:g} kg, '
             f'l = {params.leg_length:g} m, g = {params.gravity:g} m/s^2, {steps} steps.')
-
-    def md(text: str) -> str:
-        # T* and theta_dot^-_i are no emphasis; a line that starts with '+' or
-        # '-' is no list item.
-        lines = textwrap.wrap(text.replace('*', '\\*').replace('_', '\\_'), WRAP)
-        return '  \n'.join('\\' + ln if ln[:1] in '+-' else ln for ln in lines)
     if key == 'all':
         return md(head) + '\n\n' + '\n\n'.join(f'**{md(TITLES[k])}**: {md(CAPTIONS[k])}'
                                                for k in FIGURES)
