@@ -13,7 +13,12 @@ stance.  This module adds, on the same recording (``RerunLogger.recording``):
   (the chain's state, docs/metastability.md), with the theory lines
   ``terrain/k_minus/q_eq`` (steady gait of phi_bar, eq. 2.03) and
   ``terrain/k_minus/qsd_q05`` / ``qsd_q95`` (5 % and 95 % quantiles of the
-  quasi-stationary distribution of the chain);
+  quasi-stationary distribution of the chain), and the band between them
+  shaded: ``terrain/k_minus/qsd_band``, :data:`BAND_LEVELS` levels from the
+  5 % to the 95 % quantile in one Scalars batch, drawn as translucent lines
+  wide enough to overlap into one region (Rerun's time series have no area
+  fill); the band and its lines are constant over a trial, so they are
+  logged at the trial's start and at its fall only;
 * ``terrain/trials/count``: the forward-impact count of every trial when it
   falls, next to ``terrain/trials/mfpt_online`` and ``mfpt_chain`` and the
   running mean of the counts with its 95 % confidence interval
@@ -32,6 +37,7 @@ import math
 import statistics
 from typing import Any, Dict, List, Optional, Tuple
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 from rimless_ros.rerun_views import style
@@ -47,6 +53,15 @@ SERIES_LINES: Dict[str, Tuple[str, style.Color]] = {
     'terrain/trials/mean_ci_hi': ('running mean + 95 % CI', style.GREY),
 }
 """Terrain time series drawn as lines: entity -> (legend name, colour)."""
+
+BAND = 'terrain/k_minus/qsd_band'
+BAND_LEVELS = 48
+"""Levels of the shaded band: with :data:`BAND_WIDTH` px lines they overlap on a plot of
+the default layout (the band spans tens of px)."""
+BAND_WIDTH = 4.0
+"""Line width [ui px] of each level of the band."""
+BAND_COLOR = (150, 150, 150, 24)
+"""Translucent grey (RGBA) of the band: the overlapping lines add up to a light fill."""
 
 SERIES_POINTS: Dict[str, Tuple[str, style.Color]] = {
     'terrain/slope': ('slope phi_i of the stance [rad]', style.BROWN),
@@ -74,8 +89,14 @@ class TerrainView:
         for path, (name, color) in SERIES_POINTS.items():
             rec.log(path, rr.SeriesPoints(names=name, colors=[color], marker_sizes=3.0),
                     static=True)
+        # One name for every level: the legend shows the band once.
+        rec.log(BAND, rr.SeriesLines(names=['quasi-stationary 5-95 % band (chain)']
+                                     * BAND_LEVELS,
+                                     colors=[BAND_COLOR] * BAND_LEVELS,
+                                     widths=[BAND_WIDTH] * BAND_LEVELS), static=True)
         self.band: Optional[Tuple[float, float, float]] = None
         self.counts: List[float] = []
+        self._band_open = False  # the band was logged since the trial began
 
     def _at(self, t: float, step: int) -> None:
         # The recording's time (one forward timeline over the trials) and trial.
@@ -90,25 +111,37 @@ class TerrainView:
         """Use the theory lines q_eq and the QSD quantiles [K^-/(m g l)] from now on."""
         self.band = (float(q_eq), float(q05), float(q95))
 
+    def _log_band(self) -> None:
+        """Log q_eq, the quantile lines and the shaded band at the current time."""
+        if self.band is None:
+            return
+        q_eq, q05, q95 = self.band
+        for path, value in zip(('q_eq', 'qsd_q05', 'qsd_q95'), self.band):
+            self.rec.log(f'terrain/k_minus/{path}', rr.Scalars(value))
+        self.rec.log(BAND, rr.Scalars(np.linspace(q05, q95, BAND_LEVELS)))
+        self._band_open = True
+
     def impact(self, t: float, step: int, q_minus: float, phi_next: float) -> None:
         """Log q_i before impact ``step`` at sim time ``t`` [s] and the next stance's slope."""
         self._at(t, step)
         rec = self.rec
         rec.log('terrain/k_minus/measured', rr.Scalars(float(q_minus)))
         rec.log('terrain/slope', rr.Scalars(float(phi_next)))
-        if self.band is not None:
-            for path, value in zip(('q_eq', 'qsd_q05', 'qsd_q95'), self.band):
-                rec.log(f'terrain/k_minus/{path}', rr.Scalars(value))
+        if not self._band_open:
+            self._log_band()  # the chain's band became known during this trial
 
     def stance(self, t: float, step: int, phi: float) -> None:
         """Log the slope of a stance that begins without an impact (start of a trial)."""
         self._at(t, step)
         self.rec.log('terrain/slope', rr.Scalars(float(phi)))
+        self._log_band()
 
     def fall(self, t: float, step: int, mode: str, count: int, mfpt_online: Optional[float],
              mfpt_chain: Optional[float]) -> None:
         """Log one fall: its mode, its forward-impact count, the MFPT lines at sim time ``t``."""
         self._at(t, step)
+        self._log_band()  # the band's end: the next trial logs it again at its start
+        self._band_open = False
         rec = self.rec
         rec.log('terrain/trials/count', rr.Scalars(float(count)))
         self.counts.append(float(count))
