@@ -27,6 +27,8 @@ The markers (``linter``, ``ros``, ``slow``) are registered in setup.cfg, and
 setup.cfg's ``pythonpath = test`` makes ``ros_helpers``/``rrd_reader`` importable.
 """
 
+import errno
+import io
 import os
 import random
 import sys
@@ -35,6 +37,7 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence
 
 import pytest
 
+from rimless_ros.output import files
 from rimless_ros.ros import dds_profile  # pure: no rclpy
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
@@ -121,3 +124,35 @@ def ros_processes() -> Iterator[RosProcesses]:
         yield processes
     finally:
         processes.stop_all()
+
+
+class _FullDisk(io.FileIO):
+    """A file whose disk fills after ``room`` bytes: the rest of a write fails with ENOSPC."""
+
+    room = 0
+
+    def write(self, data):
+        with memoryview(data) as view:
+            n = min(len(view), _FullDisk.room)
+            _FullDisk.room -= n
+            if n == 0:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return super().write(view[:n])
+
+
+@pytest.fixture
+def full_disk(monkeypatch):
+    """
+    Make ``files.replacing``'s files fill up after a given number of bytes.
+
+    Returns the file class: set its ``room`` [bytes] (test_sweep_output.py,
+    test_figures_full_disk.py).
+    """
+    real_fdopen = os.fdopen
+
+    def fdopen(fd, mode='r', *args, **kwargs):
+        if mode != 'wb':
+            return real_fdopen(fd, mode, *args, **kwargs)
+        return io.BufferedWriter(_FullDisk(fd, 'wb'))
+    monkeypatch.setattr(files.os, 'fdopen', fdopen)
+    return _FullDisk

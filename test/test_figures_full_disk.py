@@ -24,7 +24,6 @@ import numpy as np
 import pytest
 
 from rimless_ros.cli import main as cli
-from rimless_ros.output import files
 
 TMPFS_SIZE = '1m'
 """Size of the full disk: a few of the ~80 files (6 MB in all) fit, then ENOSPC."""
@@ -108,33 +107,6 @@ def test_figures_out_on_a_full_tmpfs_is_exit_1_and_leaves_no_truncated_file(tmp_
         if line.startswith('wrote '):
             for name in line.split(': ', 1)[1].split(', '):
                 assert name in left, (name, left)
-
-
-class _FullDisk(io.FileIO):
-    """A file whose disk fills after ``room`` bytes: the rest of a write fails with ENOSPC."""
-
-    room = 0
-
-    def write(self, data):
-        with memoryview(data) as view:
-            n = min(len(view), _FullDisk.room)
-            _FullDisk.room -= n
-            if n == 0:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            return super().write(view[:n])
-
-
-@pytest.fixture
-def full_disk(monkeypatch):
-    """Make files.replacing's files fill up after a given number of bytes (set the room)."""
-    real_fdopen = os.fdopen
-
-    def fdopen(fd, mode='r', *args, **kwargs):
-        if mode != 'wb':
-            return real_fdopen(fd, mode, *args, **kwargs)
-        return io.BufferedWriter(_FullDisk(fd, 'wb'))
-    monkeypatch.setattr(files.os, 'fdopen', fdopen)
-    return _FullDisk
 
 
 @pytest.mark.parametrize('fmt', ['pdf', 'svg', 'png', 'csv', 'npz'])

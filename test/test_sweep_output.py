@@ -241,35 +241,6 @@ def test_sweep_follows_a_link_to_a_regular_file(tmp_path):
     assert len(target.read_text().splitlines()) == 1 + 5 * 4
 
 
-# ------------------------------------------------------------------ full disk
-
-class _FullDisk(io.FileIO):
-    """A file whose disk fills after ``room`` bytes: the rest of a write fails with ENOSPC."""
-
-    room = 0
-
-    def write(self, data):
-        with memoryview(data) as view:
-            n = min(len(view), _FullDisk.room)
-            _FullDisk.room -= n
-            if n == 0:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            return super().write(view[:n])
-
-
-@pytest.fixture
-def full_disk(monkeypatch):
-    """Make files.replacing's files fill up after a given number of bytes (set the room)."""
-    real_fdopen = os.fdopen
-
-    def fdopen(fd, mode='r', *args, **kwargs):
-        if mode != 'wb':
-            return real_fdopen(fd, mode, *args, **kwargs)
-        return io.BufferedWriter(_FullDisk(fd, 'wb'))
-    monkeypatch.setattr(files.os, 'fdopen', fdopen)
-    return _FullDisk
-
-
 @pytest.mark.parametrize('suffix, room', [('.npz', 5000), ('.parquet', 5000),
                                           ('.csv', 100_000), ('.csv', 0)])
 def test_a_full_disk_is_exit_1_and_the_old_file_stays(tmp_path, capsys, full_disk, suffix,
