@@ -65,6 +65,10 @@ def test_push_through_dds_decays_at_cos_alpha_per_phase():
         for sub in subs:
             t.wait_for_publishers(sub)
         t.wait_for_subscribers(pub)
+        # Our reader may see the analyzer's (volatile) summary writer before that writer
+        # sees our reader: a summary received proves both sides matched, so none of the
+        # summaries after the push can be missed.
+        t.spin_until(lambda: summaries, TIMEOUT, 'a first summary (both sides matched)')
         for bad in (math.nan, math.inf, 100.0):
             pub.publish(Float64(data=bad))
         wait_until(lambda: sim.output().count('push refused') >= 3, TIMEOUT,
