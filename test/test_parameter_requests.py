@@ -251,3 +251,33 @@ def test_a_16_mib_string_is_refused_and_the_nodes_stay_small():
         for proc in (sim, ana):
             assert proc.stop(signal.SIGINT) == 0, proc.output()
             assert 'Traceback' not in proc.stderr, proc.output()
+
+
+@pytest.mark.ros
+def test_rimless_record_answers_a_malformed_request_and_keeps_recording(tmp_path):
+    """``rimless record``'s node too: type code 42 answered, the bag finishes complete."""
+    from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+    from std_srvs.srv import SetBool
+    steps = 5
+    bag = tmp_path / 'bag'
+    with ros_helpers.start_node('rimless_simulator', {'start_paused': True,
+                                                      'real_time_factor': 5.0}) as sim, \
+            ros_helpers.TestNode('foreign_client') as tn, \
+            ros_helpers.NodeProcess(ros_helpers.executable_command('rimless') + [
+                'record', '--out', str(bag), '--steps', str(steps), '--quiet']) as rec:
+        for service, srv_type in (('set_parameters', SetParameters),
+                                  ('set_parameters_atomically', SetParametersAtomically)):
+            client = tn.node.create_client(srv_type, f'/rimless_record/{service}')
+            response = tn.call(client, _raw_request(srv_type, 'use_sim_time', 42))
+            result = response.results[0] if service == 'set_parameters' else response.result
+            assert not result.successful and 'code 42;' in result.reason, result
+        assert rec.poll() is None, rec.output()
+        # The recorder subscribed to the impacts: resume; it stops after `steps` impacts.
+        tn.spin_until(lambda: tn.node.count_subscribers('/rimless/impact/history') >= 1,
+                      ros_helpers.DISCOVERY_TIMEOUT, 'the recorder on the impact history')
+        pause = tn.node.create_client(SetBool, '/simulator/pause')
+        assert tn.call(pause, SetBool.Request(data=False)).success
+        assert rec.wait(timeout=60.0) == 0, rec.output()
+        assert sim.poll() is None, sim.output()
+    assert 'Traceback' not in rec.stderr, rec.output()
+    assert (bag / 'metadata.yaml').is_file()

@@ -21,6 +21,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from rimless_ros.output.reporting import missing_dependency
 from rimless_ros.ros import topics
+from rimless_ros.ros.parameter_guard import guard_parameter_services
 
 SUBSCRIPTION_DEPTH = 1000
 """keep_last depth of every recorder subscription: absorbs bursts (transient_local
@@ -113,6 +114,9 @@ class RecorderNode(Node):
         self._warn_text = warn
         self._recorded: Dict[str, Any] = {}
         self._warned: Set[str] = set()
+        # A foreign client's malformed parameter request (an unknown type code) would
+        # raise inside rclpy's parameter service and end the recording: answer it.
+        guard_parameter_services(self)
         self.create_timer(GRAPH_POLL_PERIOD, self.poll_graph)
 
     def wanted(self, topic: str) -> bool:
