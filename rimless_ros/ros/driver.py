@@ -335,5 +335,5 @@ class StatusGate:
         if not self._may_replace(now, acked()):
             return False  # a reader matched while encoding: held for it
         publish(data)
-        self._held, self._sent, self._wall = None, self._key(values), now
+        self.release(now)  # the values just published: now the last sent
         return True
