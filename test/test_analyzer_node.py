@@ -441,7 +441,14 @@ def test_junk_flood_is_counted_and_every_real_impact_is_analysed(run):
                                                  leg_length=p.leg_length, gravity=p.gravity,
                                                  model=MODEL, run_id=run_id[0] + 1))
         short = JointState(name=list(wire.IMPACT_FIELDS), position=[1.0])
-        sent = 0
+        # The flooder's baseline: one record, acknowledged before the flood.  The writer can
+        # match the analyzer's reader before that reader matches the writer; what the writer
+        # sends in between the reader never sees, nor hears of as lost, and a publisher's
+        # drops before its first received record are no gap (sequence_gaps).  The ack says
+        # the reader has the writer and its record 1: every later drop is a jump after it.
+        pub.publish(foreign)
+        assert pub.wait_for_all_acked(Duration(seconds=TIMEOUT)), 'the baseline acknowledged'
+        sent = 1
         for k in range(FLOOD):
             try:  # a reliable writer whose history is full refuses (junk, not the point)
                 pub.publish(foreign if k % 2 else short)

@@ -19,6 +19,7 @@ from pathlib import Path
 import sys
 
 import pytest
+import ros2cli_env  # noqa: I100 - test/ helper module (sets up the shared launch tools)
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 import yaml
@@ -30,9 +31,24 @@ BUILTIN = {'use_sim_time'}
 EXTRA = {'namespace', 'params_file', 'rviz'}
 
 
+def need_launch_ros() -> None:
+    """
+    Import launch_ros, skip where it is not installed.
+
+    In a fresh clone the shared ros2cli tools (launch and launch_ros included) are set
+    up into the Kilted venv by the first test that asks for them; this file sorts before
+    test_ros2cli.py, so it asks first when launch_ros is missing (once per session; on
+    Jazzy no setup runs and these tests skip with the reason).
+    """
+    if importlib.util.find_spec('launch_ros') is None:
+        ros2cli_env.session_tools()
+        importlib.invalidate_caches()  # the setup pip-installed into this interpreter's venv
+    pytest.importorskip('launch_ros')
+
+
 def load_launch():
     """Import the launch file as a module (skip where launch_ros is not installed)."""
-    pytest.importorskip('launch_ros')
+    need_launch_ros()
     spec = importlib.util.spec_from_file_location('rimless_launch', LAUNCH)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -205,7 +221,7 @@ def ament_prefix(tmp_path: Path) -> Path:
 @pytest.mark.ros
 def test_two_launches_in_two_namespaces(tmp_path):
     """Two launches (namespace:=w1, w2 alpha:=0.4): two wheels, each analysed on its own."""
-    pytest.importorskip('launch_ros')
+    need_launch_ros()
     from diagnostic_msgs.msg import DiagnosticStatus
     from rimless_ros.ros import wire
     from ros_helpers import NodeProcess, TestNode

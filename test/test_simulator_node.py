@@ -459,7 +459,9 @@ def test_lowering_max_steps_stops_at_the_current_step():
         lis.wait_impacts(3)
         pause = t.node.create_client(SetBool, '/simulator/pause')
         assert t.call(pause, SetBool.Request(data=True)).success
-        t.spin_until(lambda: lis.status[-1]['paused'] == 'True', TIMEOUT, 'paused status')
+        # The latched status can arrive after the impacts (no order between topics).
+        t.spin_until(lambda: lis.status and lis.status[-1]['paused'] == 'True', TIMEOUT,
+                     'paused status')
         step = int(lis.status[-1]['step'])
         assert step >= 3
         [result] = set_parameters(t, 'simulator', {'max_steps': 1})
