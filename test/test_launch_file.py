@@ -19,9 +19,9 @@ from pathlib import Path
 import sys
 
 import pytest
-import ros2cli_env  # noqa: I100 - test/ helper module (sets up the shared launch tools)
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
+import ros2cli_env  # test/ helper module: sets up the shared launch tools
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
