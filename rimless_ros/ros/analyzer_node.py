@@ -41,9 +41,8 @@ from typing import Any, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.node import Node
 from rimless_ros.analysis.pipeline import AnalysisPipeline
 from rimless_ros.output.reporting import one_line
 from rimless_ros.ros import analyzer_state as state
@@ -53,6 +52,7 @@ from rimless_ros.ros import topics
 from rimless_ros.ros.analyzer_state import StartupError, SUMMARY_KEYS
 from rimless_ros.ros.guarded_spin import spin_guarded
 from rimless_ros.ros.joint_state_buffer import JointStateBuffer
+from rimless_ros.ros.lean_node import LeanNode
 from rimless_ros.ros.parameters import ANALYZER_PARAMETERS
 from rimless_ros.ros.shutdown import node_main
 from rimless_ros.ros.trial_reporter import TrialReporter
@@ -75,7 +75,7 @@ IMPACT_DEPTH = 20_000
 the simulator's (reliable: re-sent if refused) all arrive.  Allocated on demand (~1 kB each)."""
 
 
-class AnalyzerNode(Node):
+class AnalyzerNode(LeanNode):
     """The ``analyzer`` node; see the module docstring."""
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
@@ -121,11 +121,6 @@ class AnalyzerNode(Node):
         self.create_timer(FLUSH_PERIOD, self._on_flush_timer, clock=steady)
         self.get_logger().info(f'analyzer ready: rerun={values["rerun"]}, noise floor '
                                f'{state.floor_text(self.settings)}')
-
-    def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
-        """Create a publisher without QoS event handlers: each costs every executor wait."""
-        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
-        return super().create_publisher(*args, **kwargs)
 
     # -- parameters ---------------------------------------------------
 

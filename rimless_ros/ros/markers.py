@@ -130,8 +130,7 @@ class WheelTrack:
         self.current: Optional[StanceView] = None
         self.theta_end = 0.0
         self._stance: Any = None
-        self.theta = 0.0
-        self.wheel = 0.0
+        self._present: Optional[Tuple[float, float]] = (0.0, 0.0)  # (theta, wheel), or None
         self.time = 0.0
 
     def start(self, stance: Any) -> None:
@@ -149,8 +148,7 @@ class WheelTrack:
         self.current = view
         self.theta_end = float(stance.theta_end)
         self.footholds.append((view.foot_x, view.foot_z, view.phi))
-        self.theta = view.theta0
-        self.wheel = view.theta0 + view.wheel_offset
+        self._present = (view.theta0, view.theta0 + view.wheel_offset)
         self.time = float(stance.t0)
         self._stance = stance
 
@@ -158,13 +156,28 @@ class WheelTrack:
         """Go on with ``stance``, the one in progress restarted part-way (a push): same foot."""
         self.theta_end = float(stance.theta_end)
         self._stance = stance
+        self._present = None
 
     def at(self, time: float) -> None:
         """Set the present to sim time ``time`` [s] of the current stance (clipped to it)."""
-        theta, wheel, _ = self._stance.sample_joint(np.array([float(time)]))
-        self.theta = float(np.atleast_1d(theta)[0])
-        self.wheel = float(np.atleast_1d(wheel)[0])
         self.time = float(time)
+        self._present = None  # evaluated when drawn (:attr:`theta`), not at every tick
+
+    def _joint(self) -> Tuple[float, float]:
+        if self._present is None:
+            theta, wheel, _ = self._stance.sample_joint(np.array([self.time]))
+            self._present = (float(np.atleast_1d(theta)[0]), float(np.atleast_1d(wheel)[0]))
+        return self._present
+
+    @property
+    def theta(self) -> float:
+        """The stance angle theta [rad] at :attr:`time` (from the vertical, as in the model)."""
+        return self._joint()[0]
+
+    @property
+    def wheel(self) -> float:
+        """The wheel's body rotation [rad] at :attr:`time` (the ``wheel`` joint)."""
+        return self._joint()[1]
 
 
 def ground_points(footholds: Sequence[Tuple[float, float, float]], leg_length: float,
@@ -269,19 +282,24 @@ class MarkerPublisher:
     The simulator's marker output: latched ``/rimless/markers`` at <= :data:`MARKER_RATE` Hz.
 
     Calls: :meth:`start` with a run's first stance, :meth:`enter` with each new
-    stance (after its impact), :meth:`at` with the sim time reached.  The
-    message is built and published by its own steady timer, only when the
-    state has changed, so the last message (latched) is the present also
-    after the run stops or pauses.  Where ``visualization_msgs`` is not
-    installed the node logs it once and publishes nothing; where ``tf2_msgs`` is
-    (a distro install), /tf and robot_description too (:mod:`rimless_ros.ros.wheel_tf`).
+    stance (after its impact), :meth:`at` with the sim time reached, and
+    :meth:`tick` at every tick of the simulator's timer (also while paused or
+    stopped).  A tick publishes only when the state has changed and 1 / rate s
+    of wall time have passed since the last message, so the last message
+    (latched) is the present also after the run stops or pauses.  No timer of
+    its own: every timer costs rclpy's executor two more wake-ups per period,
+    and the present changes only at the simulator's ticks anyway.  Where
+    ``visualization_msgs`` is not installed the node logs it once and publishes
+    nothing; where ``tf2_msgs`` is (a distro install), /tf and robot_description
+    too (:mod:`rimless_ros.ros.wheel_tf`).
     """
 
     def __init__(self, node: Any, rate: float = MARKER_RATE) -> None:
-        """Create the latched publisher and the steady timer on ``node``."""
-        from rclpy.clock import Clock, ClockType
+        """Create the latched publisher on ``node``; at most ``rate`` messages per wall second."""
         self.track = WheelTrack()
         self._dirty = False
+        self._period = 1.0 / rate
+        self._next = -math.inf  # steady time [s] from which the next message may go
         try:
             from visualization_msgs.msg import MarkerArray
         except ImportError:
@@ -293,8 +311,6 @@ class MarkerPublisher:
         self._pub = node.create_publisher(MarkerArray, topics.MARKERS.name,
                                           topics.MARKERS.qos())
         self._tf = TfPublisher(node)
-        self._timer = node.create_timer(1.0 / rate, self.publish,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def start(self, stance: Any) -> None:
         """Begin a run at its first ``stance``."""
@@ -311,16 +327,21 @@ class MarkerPublisher:
         self.track.at(time)
         self._dirty = True
 
-    def publish(self) -> None:
+    def tick(self, now: float) -> None:
+        """Publish the present if it is due at steady time ``now`` [s] (:meth:`publish`)."""
+        if now >= self._next and self.publish():
+            self._next = now + self._period
+
+    def publish(self) -> bool:
         """
-        Publish the present if it changed since the last message (the timer's callback).
+        Publish the present if it changed since the last message; return whether it did.
 
         Nothing is built while no subscription matches (no viewer, no recorder): the
         state stays marked as changed, so a viewer that joins gets the present at
         the next tick (and the latched, older message at once).
         """
         if self._pub is None or not self._dirty or not self._pub.get_subscription_count():
-            return
+            return False
         self._dirty = False
         track, view = self.track, self.track.current
         sec, nanosec = wire.seconds_to_stamp_fields(track.time)
@@ -329,3 +350,4 @@ class MarkerPublisher:
             frames = tf_frames(view.foot_x, view.foot_z, track.theta, track.wheel,
                                view.leg_length, FRAME)
             self._tf.publish(frames, view.alpha, view.leg_length, sec, nanosec)
+        return True

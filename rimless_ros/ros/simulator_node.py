@@ -27,7 +27,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rimless_ros.analysis.records import ImpactRecord
@@ -40,6 +39,7 @@ from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
 from rimless_ros.ros import wire
 from rimless_ros.ros.guarded_spin import logged, spin_guarded
+from rimless_ros.ros.lean_node import LeanNode
 from rimless_ros.ros.markers import MarkerPublisher
 from rimless_ros.ros.sample_schedule import SampleSchedule
 from rimless_ros.ros.shutdown import node_main
@@ -50,7 +50,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 
-class SimulatorNode(Node):
+class SimulatorNode(LeanNode):
     """The ``simulator`` node (see the module docstring)."""
 
     def __init__(self, node_name: str = 'simulator', **kwargs: Any) -> None:
@@ -181,9 +181,10 @@ class SimulatorNode(Node):
 
     # ---------------------------------------------------------------- timer
     def _tick(self) -> None:
-        """Publish the samples and impacts due now (and a held status update)."""
+        """Publish the samples and impacts due now (and a held status update, the markers)."""
         if self._status_gate.pending:
             self._send_status()
+        self._markers.tick(time.monotonic())
         if not self._advancing():
             return
         due = self._schedule.target(time.monotonic(), self._run.sim_time,
