@@ -171,12 +171,12 @@ class WheelTrack:
 
     @property
     def theta(self) -> float:
-        """The stance angle theta [rad] at :attr:`time` (from the vertical, as in the model)."""
+        """Return the stance angle theta [rad] at :attr:`time` (from the vertical)."""
         return self._joint()[0]
 
     @property
     def wheel(self) -> float:
-        """The wheel's body rotation [rad] at :attr:`time` (the ``wheel`` joint)."""
+        """Return the wheel's body rotation [rad] at :attr:`time` (the ``wheel`` joint)."""
         return self._joint()[1]
 
 
