@@ -6,7 +6,7 @@ QoS or message type).  Each is a waitable that rclpy's SingleThreadedExecutor ad
 the wait set it rebuilds, in Python, at every wake-up, and it wakes about twice per
 callback (a callback triggers the executor's guard condition).  The simulator's ten
 publishers made twenty of them: at 200 Hz real time its CPU was 1.9x that of a bare
-rclpy timer publisher, 1.0x without them (``bench/bench_ros.py``, docs/ros.md).
+rclpy timer publisher, 1.5x without them (``bench/bench_ros.py``, docs/ros.md).
 
 An incompatible QoS or type is still reported, by the subscribing side (an rclpy node,
 ``ros2 topic echo``, RViz2) with its own default handlers.  Subscriptions are left as
