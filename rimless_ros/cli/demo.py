@@ -19,7 +19,9 @@ eq. 2.12, the step period of the model: T* eq. 6.01 for the linear one, R_bar
 eq. 2.14, Q_bar eq. 4.12, eigenvalue eq. 4.13) next to what the analyzer
 measured through the ROS pipeline.
 
-Both children are stopped on every exit path (SIGINT, then SIGTERM/SIGKILL).
+Both children are stopped on every exit path (SIGINT, then SIGTERM/SIGKILL). A child
+that then does not exit 0 makes the demo fail (exit status 1, one line): its outputs,
+the analyzer's .rrd above all, may be incomplete (:func:`unclean_exit`).
 """
 
 from __future__ import annotations
@@ -179,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
     :func:`rimless_ros.cli.args.report_errors`), after the children are stopped.
     """
     changes = _validate(args)
+    interrupted = False
     interrupt = _Interrupt()
     previous_int = signal.signal(signal.SIGINT, interrupt)
     previous_term = signal.signal(signal.SIGTERM, interrupt)
@@ -194,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         # Ctrl-C is a normal way to end the demo: children stopped, status 0.
         sys.stderr.write('\nrimless demo: interrupted, nodes stopped\n')
-        return 0
+        interrupted = True
     finally:
         # A second Ctrl-C (or a SIGTERM) while the children are stopped must
         # not cut stop_all short: it would leave a hung child behind.
@@ -205,6 +208,11 @@ def run(args: argparse.Namespace) -> int:
         finally:
             signal.signal(signal.SIGTERM, previous_term)
             signal.signal(signal.SIGINT, previous_int)
+    problem = unclean_exit(children, args.rrd)
+    if problem is not None:
+        raise DemoError(problem)
+    if interrupted:
+        return 0
     if terrain:
         if args.json:
             print_json(results)
@@ -220,6 +228,33 @@ def run(args: argparse.Namespace) -> int:
             print(f'status: {status["status"]} after step {status.get("step", "?")}: '
                   f'{status.get("reason", "")}')
     return 0
+
+
+def unclean_exit(children: Sequence[Child], rrd: Optional[str]) -> Optional[str]:
+    """
+    Return why the run's outputs cannot be trusted, or None: a node that did not exit 0.
+
+    ``stop_all`` gives each node SIGINT, then SIGTERM and SIGKILL after
+    :data:`rimless_ros.ros.processes.STOP_TIMEOUT` s each; a node killed so (or one
+    that failed) may not have written everything: the analyzer closes the .rrd
+    last, so its recording may then lack the end of the run.
+    """
+    bad = [c for c in children if c.proc.returncode not in (0, None)]
+    if not bad:
+        return None
+    how = []
+    for c in bad:
+        code = c.proc.returncode
+        if code > 0:
+            how.append(f'{c.name} exited with status {code}')
+            continue
+        try:
+            how.append(f'{c.name} was killed by {signal.Signals(-code).name}')
+        except ValueError:
+            how.append(f'{c.name} was killed by signal {-code}')
+    lost = (f'; the recording {rrd} may be incomplete'
+            if rrd and any(c.name == 'rimless_analyzer' for c in bad) else '')
+    return f'{", ".join(how)} when the demo stopped it{lost}'
 
 
 TERMINAL = ('at_rest', 'flight')
