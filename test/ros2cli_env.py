@@ -47,6 +47,11 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
+SESSION_ENV = dict(os.environ)
+"""The environment when this module is imported (collection time), the base of every
+command's.  The tools may be set up from inside a test (test_launch_file.py), whose
+monkeypatched variables must not reach them: conftest gives a test without the ``ros``
+marker a ROS_DOMAIN_ID (250) on which no participant can start."""
 SETUP_OVERRIDE = 'RIMLESS_ROS2CLI_SETUP'
 SHARED_SETUP = Path(os.environ.get(SETUP_OVERRIDE)
                     or REPO.parent / 'shared' / 'tools' / 'ros2cli' / 'setup.sh')
@@ -274,7 +279,7 @@ def _env_of_script(script: str, base: Dict[str, str]) -> Dict[str, str]:
 def _isolate(env: Dict[str, str]) -> Dict[str, str]:
     """Add the session's domain, a private log dir and localhost-only discovery."""
     env = dict(env)
-    env['ROS_DOMAIN_ID'] = os.environ.get('ROS_DOMAIN_ID', '0')
+    env['ROS_DOMAIN_ID'] = SESSION_ENV.get('ROS_DOMAIN_ID', '0')
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
     env.pop('ROS_LOCALHOST_ONLY', None)
@@ -292,7 +297,7 @@ def _temp_dir(prefix: str) -> str:
 
 def _distro_tools(ros2: str) -> Ros2Tools:
     """Use a distro's ``ros2``; build the package with colcon if it is not found."""
-    env = dict(os.environ)
+    env = dict(SESSION_ENV)
     tools = Ros2Tools(f'distro ros2 ({ros2})', _isolate(env))
     if tools.ros2('pkg', 'prefix', 'rimless_ros').returncode == 0:
         return tools
@@ -324,12 +329,12 @@ def _shared_tools() -> Union[Ros2Tools, str]:
         if not Path(reuse).is_file():
             pytest.fail(f'{ENV_OVERRIDE}={reuse} is not a file')
         return Ros2Tools(f'{ENV_OVERRIDE}={reuse}', _isolate(_env_of_script(reuse,
-                                                                            dict(os.environ))))
+                                                                            dict(SESSION_ENV))))
     if not SHARED_SETUP.is_file():
         return (f'no ros2 command: no distro ros2 on PATH and no {SHARED_SETUP} '
                 f'(../shared/tools/ros2cli beside the checkout)')
     work = _temp_dir('rimless-ros2cli-work-')
-    env = dict(os.environ)
+    env = dict(SESSION_ENV)
     env['WORK'] = work
     # The script runs the project's `make venv`; keep the make of `make test` out of it.
     for key in ('MAKEFLAGS', 'MAKELEVEL', 'MFLAGS'):
@@ -342,7 +347,7 @@ def _shared_tools() -> Union[Ros2Tools, str]:
                     f'{setup.stdout[-4000:]}')
     env_sh = Path(work) / 'env.sh'
     return Ros2Tools(f'{SHARED_SETUP} (WORK={work})',
-                     _isolate(_env_of_script(str(env_sh), dict(os.environ))))
+                     _isolate(_env_of_script(str(env_sh), dict(SESSION_ENV))))
 
 
 def find_tools() -> Union[Ros2Tools, str]:

@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 import sys
 
+from conftest import NO_NODE_DOMAIN
 import pytest
 from rimless_ros.ros import parameters as ros_params
 from rimless_ros.ros import topics
@@ -44,6 +45,21 @@ def need_launch_ros() -> None:
         ros2cli_env.session_tools()
         importlib.invalidate_caches()  # the setup pip-installed into this interpreter's venv
     pytest.importorskip('launch_ros')
+
+
+def test_tools_set_up_inside_a_test_use_the_sessions_domain():
+    """
+    Tools first asked for in a test without the ``ros`` marker run on the session's domain.
+
+    Not on this test's ROS_DOMAIN_ID (conftest's NO_NODE_DOMAIN, where no participant
+    starts): every ros2 command then failed with "port number is too high".
+    """
+    assert os.environ['ROS_DOMAIN_ID'] == NO_NODE_DOMAIN  # conftest's, for a test without nodes
+    tools = ros2cli_env.session_tools()
+    if isinstance(tools, str):
+        pytest.skip(f'ros2 CLI: {tools}')
+    assert tools.env['ROS_DOMAIN_ID'] == ros2cli_env.SESSION_ENV.get('ROS_DOMAIN_ID', '0')
+    assert tools.env['ROS_DOMAIN_ID'] != NO_NODE_DOMAIN
 
 
 def load_launch():
