@@ -242,16 +242,8 @@ def unclean_exit(children: Sequence[Child], rrd: Optional[str]) -> Optional[str]
     bad = [c for c in children if c.proc.returncode not in (0, None)]
     if not bad:
         return None
-    how = []
-    for c in bad:
-        code = c.proc.returncode
-        if code > 0:
-            how.append(f'{c.name} exited with status {code}')
-            continue
-        try:
-            how.append(f'{c.name} was killed by {signal.Signals(-code).name}')
-        except ValueError:
-            how.append(f'{c.name} was killed by signal {-code}')
+    from rimless_ros.ros.demo_driver import how_it_ended
+    how = [f'{c.name} {how_it_ended(c.proc.returncode)}' for c in bad]
     lost = (f'; the recording {rrd} may be incomplete'
             if rrd and any(c.name == 'rimless_analyzer' for c in bad) else '')
     return f'{", ".join(how)} when the demo stopped it{lost}'

@@ -71,6 +71,16 @@ class DriverError(RuntimeError):
     """A failure of the run, one line (the demo exits with status 1)."""
 
 
+def how_it_ended(code: int) -> str:
+    """Return how a process with exit status ``code`` ended ('was killed by SIGKILL', ...)."""
+    if code >= 0:
+        return f'exited with status {code}'
+    try:
+        return f'was killed by {signal.Signals(-code).name}'
+    except ValueError:
+        return f'was killed by signal {-code}'
+
+
 def exit_reason(name: str, code: int, tail: str = '') -> str:
     """
     Return why node ``name`` ended: its exit status (or signal), one line.
@@ -78,13 +88,7 @@ def exit_reason(name: str, code: int, tail: str = '') -> str:
     The last stderr line ``tail`` is added for an exit status >= 0 (a node
     that failed says why there; one killed by a signal said nothing about it).
     """
-    if code < 0:
-        try:
-            how = f'was killed by {signal.Signals(-code).name} (exit status {code})'
-        except ValueError:
-            how = f'was killed by signal {-code} (exit status {code})'
-    else:
-        how = f'exited with status {code}'
+    how = how_it_ended(code) + (f' (exit status {code})' if code < 0 else '')
     if code < 0 or not tail:
         return f'{name} {how}; the demo stops'
     return f'{name} {how}; the demo stops; its last output: {tail}'
